@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass
+from pathlib import Path
 
 import casadi as ca
 import numpy as np
@@ -81,6 +82,40 @@ class NlpResult:
     primal: np.ndarray
     lam_x: np.ndarray
     lam_g: np.ndarray
+
+
+class BufferedCall:
+    """An nlpsol called through CasADi's FunctionBuffer: inputs copied into arrays it reads in
+    place, outputs written into arrays it owns, no DM conversion.
+
+    A call through ``solver(**args)`` converts every numpy input to a DM and every output back
+    (~50 us per vector of a few hundred entries); for the ~1 ms warm-started MPC solves of one
+    robot that was a third of the time. The results are the same bits.
+    """
+
+    def __init__(self, solver: ca.Function):
+        self.solver = solver
+        self._buffer, self._trigger = solver.buffer()
+        self.inputs = {name: np.zeros(solver.nnz_in(i)) for i, name in enumerate(solver.name_in())}
+        self.outputs = {name: np.zeros(solver.nnz_out(i)) for i, name in enumerate(solver.name_out())}
+        for i, array in enumerate(self.inputs.values()):
+            self._buffer.set_arg(i, memoryview(array))
+        for i, array in enumerate(self.outputs.values()):
+            self._buffer.set_res(i, memoryview(array))
+
+    def __call__(self, **args: np.ndarray) -> tuple[dict[str, np.ndarray], dict]:
+        """Solve with the given inputs (missing ones are 0, like nlpsol's defaults for the
+        multipliers); returns copies of the outputs and the solver's stats."""
+        for name, array in self.inputs.items():
+            value = args.get(name)
+            if value is None:
+                array.fill(0.0)
+            else:
+                array[:] = np.ravel(value)
+        self._trigger()
+        if self._buffer.ret() != 0:
+            raise RuntimeError(f"{self.solver.name()}: evaluation failed (return code {self._buffer.ret()})")
+        return {name: array.copy() for name, array in self.outputs.items()}, self._buffer.stats()
 
 
 class RelaxedNlp:
@@ -165,12 +200,13 @@ class RelaxedNlp:
         """Constraint rows by kind: ``dyn`` (N x nx, interval k), ``init`` (1 x nx), ``soft`` (N+1 x n_soft,
         node k), ``hard`` (N x n_hard, nodes 1..N), ``sos1`` (N x groups), ``terminal`` (1 x n_terminal)."""
         self._rollout: ca.Function | None = None
+        self._calls: dict[int, BufferedCall] = {}
+        self.last_stats: dict = {}
+        """The solver's ``stats()`` of the last :meth:`solve` (iterations, timings, fatrop's structure)."""
         self._phi = phi
         self.expressions = {"x": ca.vertcat(*blocks), "p": ca.vertcat(x_hat0, p, t0), "f": objective, "g": ca.vertcat(*g)}
         """The NLP as SX expressions of the decision vector x and the parameters p = [x_hat0, p, t0]."""
         self.solver_name = solver
-        self.jit_compiled = False
-        """True when the solver's NLP functions run as compiled C (attach_solver(..., jit=True))."""
         self.solver = self.attach_solver(solver, solver_options) if solver else None
 
         self.lbx = np.full(self.n_var, -np.inf)
@@ -183,20 +219,20 @@ class RelaxedNlp:
         self.lbx[self.idx_u] = np.broadcast_to(pr.u_lb, (n, nu))
         self.ubx[self.idx_u] = np.broadcast_to(pr.u_ub, (n, nu))
 
-    def attach_solver(self, solver: str, solver_options: dict | None = None, jit: bool = False) -> ca.Function:
+    def attach_solver(self, solver: str, solver_options: dict | None = None) -> ca.Function:
         """Create the CasADi nlpsol of this NLP (``ipopt``, ``fatrop``, ``bonmin``, ...) and use it from now on.
 
         ``fatrop`` gets its structure detection (``structure_detection=auto`` with the equality
         mask of the rows): the stage-wise variable and row order lets it find the OCP stages.
-        ``jit`` compiles the NLP functions to C, cached on disk (:mod:`solvers.jit`); without a C
-        compiler the solver stays interpreted, with a warning.
         """
-        self.solver = self.create_solver(solver, solver_options, jit)
+        self.solver = self.create_solver(solver, solver_options)
         self.solver_name = solver
         return self.solver
 
-    def create_solver(self, solver: str, solver_options: dict | None = None, jit: bool = False) -> ca.Function:
-        """A CasADi nlpsol of this NLP, without making it the one :meth:`solve` uses (see attach_solver)."""
+    def create_solver(self, solver: str, solver_options: dict | None = None, library: Path | None = None
+                      ) -> ca.Function:
+        """A CasADi nlpsol of this NLP, without making it the one :meth:`solve` uses (see attach_solver);
+        from ``library``, the NLP functions compiled to C (:mod:`solvers.jit`), if given."""
         # inputs_check off: fixing modes through lbx == ubx (B&B nodes) would warn "overconstrained"
         # on every solve; our bounds are consistent by construction and x0, p are validated first.
         opts: dict = {"print_time": False, "error_on_fail": False, "inputs_check": False}
@@ -209,12 +245,7 @@ class RelaxedNlp:
                 opts[key] = {**opts[key], **value}
             else:
                 opts[key] = value
-        if jit:
-            from .jit import jit_nlpsol
-
-            created, self.jit_compiled = jit_nlpsol("relaxed_nlp", solver, self.expressions, opts)
-            return created
-        return ca.nlpsol("relaxed_nlp", solver, self.expressions, opts)
+        return ca.nlpsol("relaxed_nlp", solver, str(library) if library else self.expressions, opts)
 
     @property
     def equality(self) -> np.ndarray:
@@ -327,14 +358,21 @@ class RelaxedNlp:
         if lam_g is not None:
             args["lam_g0"] = lam_g
         start = time.perf_counter()
-        sol = self.solver(**args)
+        sol, stats = self._call()(**args)
         solve_s = time.perf_counter() - start
-        stats = self.solver.stats()
+        self.last_stats = stats
         return_status, status = solver_status(stats)
-        primal = np.asarray(sol["x"]).reshape(-1)
+        primal = sol["x"]
         return NlpResult(
             status=status, return_status=return_status,
             x=primal[self.idx_x], w=primal[self.idx_w], u=primal[self.idx_u], s=primal[self.idx_s],
-            objective=float(sol["f"]), iterations=int(stats.get("iter_count", 0)), solve_s=solve_s,
-            primal=primal, lam_x=np.asarray(sol["lam_x"]).reshape(-1), lam_g=np.asarray(sol["lam_g"]).reshape(-1),
+            objective=float(sol["f"][0]), iterations=int(stats.get("iter_count", 0)), solve_s=solve_s,
+            primal=primal, lam_x=sol["lam_x"], lam_g=sol["lam_g"],
         )
+
+    def _call(self) -> BufferedCall:
+        """The buffered call of the current ``self.solver`` (made on its first solve, then kept)."""
+        call = self._calls.get(id(self.solver))
+        if call is None or call.solver is not self.solver:
+            call = self._calls[id(self.solver)] = BufferedCall(self.solver)
+        return call

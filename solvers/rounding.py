@@ -33,6 +33,7 @@ claim "eta <= dt" (Proposition 1 of Chen, Zhang, Huang 2020) holds for
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
 
 __all__ = [
     "sur",
@@ -102,26 +103,33 @@ def sur(w_rel: np.ndarray, dt: float | np.ndarray) -> np.ndarray:
     a = _check_w_rel(w_rel)
     m, n = a.shape
     d = _check_dt(dt, n)
-    # acc[j] = sum_{r<k} (w_rel - w)[j, r] dt_r.  Rows with identical history undergo identical
-    # float operations, so exact ties stay exact. Plain Python lists: for the M of MPC (2..6) they
-    # are ~4x faster than numpy per interval, with the same operations in the same order.
-    increments = (a * d).T.tolist()  # w_rel[:, k] * dt_k
-    elapsed = np.cumsum(d).tolist()  # t_k, summed sequentially like t += dt_k
-    dts = d.tolist()
-    chosen = [0] * n
-    acc = [0.0] * m
-    for k in range(n):
-        g = [s + inc for s, inc in zip(acc, increments[k])]
-        threshold = max(g) - _TIE_RTOL * elapsed[k]  # first index within it: lowest index on ties
-        j = 0
-        while g[j] < threshold:
-            j += 1
-        chosen[k] = j
-        g[j] -= dts[k]
-        acc = g
+    chosen = _sur_modes(np.ascontiguousarray((a * d).T), np.cumsum(d), d, _TIE_RTOL)
     w = np.zeros((m, n), dtype=float)
     w[chosen, np.arange(n)] = 1.0
     return w
+
+
+@njit(cache=True)
+def _sur_modes(increments: np.ndarray, elapsed: np.ndarray, dts: np.ndarray, tie_rtol: float) -> np.ndarray:
+    """The mode SUR picks on each interval: ``increments[k, j] = w_rel[j, k] * dt_k``,
+    ``elapsed[k] = t_k``. acc[j] = sum_{r<k} (w_rel - w)[j, r] dt_r; rows with identical history
+    undergo identical float operations, so exact ties stay exact (compiled by numba: the same
+    IEEE operations in the same order as the loop reads, ~100x faster than Python for MPC)."""
+    n, m = increments.shape
+    chosen = np.zeros(n, dtype=np.int64)
+    acc = np.zeros(m)
+    for k in range(n):
+        best = -np.inf
+        for i in range(m):
+            acc[i] += increments[k, i]
+            best = max(best, acc[i])
+        threshold = best - tie_rtol * elapsed[k]  # first index within it: lowest index on ties
+        j = 0
+        while acc[j] < threshold:
+            j += 1
+        chosen[k] = j
+        acc[j] -= dts[k]
+    return chosen
 
 
 def rounding_error(w_rel: np.ndarray, w: np.ndarray, dt: float | np.ndarray) -> float:

@@ -5,9 +5,11 @@ crossing a field through static and moving obstacles, :mod:`formulations.nsb_ext
 n = 3, 10, 30 at N = 60 intervals of 50 ms (T = 3 s, the paper's), and for N = 20, 60, 120 at
 n = 3 (same 50 ms intervals: T = 1, 3, 6 s), each with several ``sur`` configurations:
 
-- ``fast``: the default ``sur``: one NLP per robot (Remark 2), fatrop, shifted warm start;
-- ``centralized``: the same, one NLP for all robots (``sur[decompose=false]``; by default only
-  up to 10 robots: at 30 one step takes seconds);
+- ``fast``: the default ``sur``: one NLP per robot (Remark 2), fatrop, shifted warm start, with
+  its NLP functions interpreted (``jit=off``): ``jit=auto`` compiles the 3-robot problems but
+  not the 10- and 30-robot ones (too much C), which would bend the growth curves;
+- ``centralized``: the same, one NLP for all robots (``sur[decompose=false,jit=off]``; by default
+  only up to 10 robots: at 30 one step takes seconds);
 - ``paper``: the paper-faithful baseline (``sur[preset=paper]``: one NLP, Ipopt defaults,
   unshifted warm start).
 
@@ -34,7 +36,7 @@ import solvers
 from .metrics import metrics
 from .simulate import closed_loop, worst_status
 
-CONFIGS = {"fast": "sur", "centralized": "sur[decompose=false]", "paper": "sur[preset=paper]"}
+CONFIGS = {"fast": "sur[jit=off]", "centralized": "sur[decompose=false,jit=off]", "paper": "sur[preset=paper]"}
 DT_S = 0.05
 """Interval length of every run (20 Hz, the paper's): the horizon grows with N."""
 

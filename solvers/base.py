@@ -153,15 +153,19 @@ class Solver(ABC):
 _KINDS = {"bool": bool, "int": int, "float": float, "str": str}
 
 
-def _kind(annotation: Any) -> type:
+def _kinds(annotation: Any) -> tuple[type, ...]:
     if isinstance(annotation, type):
-        return annotation
-    return _KINDS.get(str(annotation).split("|")[0].strip(), str)
+        return (annotation,)
+    return tuple(_KINDS.get(part.strip(), str) for part in str(annotation).split("|"))
 
 
 def _convert(value: Any, annotation: Any, key: str, solver: str) -> Any:
-    """A CLI string converted to the field's type; a Python value checked against it."""
-    kind = _kind(annotation)
+    """A CLI string converted to the field's type; a Python value checked against it. A field typed
+    ``bool | str`` takes either (the options class normalizes, e.g. sur's jit)."""
+    kinds = _kinds(annotation)
+    if len(kinds) > 1 and (isinstance(value, kinds) or isinstance(value, str)):
+        return value
+    kind = kinds[0]
     if not isinstance(value, str):
         ok = isinstance(value, kind) and not (kind is int and isinstance(value, bool))
         ok = ok or (kind is float and isinstance(value, int) and not isinstance(value, bool))

@@ -11,9 +11,10 @@ What makes a sample cheap, each a setting of :class:`NlpSettings` (measured in d
   (a small initial barrier ``mu_init``, solution pushed only 1e-8 into the bounds), converged to
   ``warm_tol`` (the next sample refines it). The paper restarts from the unshifted primal
   (``previous``) with the solver's defaults.
-- **Cold race**: a warm-started solve that needs many iterations (``cold_race_iter``: the
-  situation changed, e.g. an obstacle appeared) is repeated from the cold start and the better
-  local optimum kept; without it the warm start can hold a robot in the basin of its old plan.
+- **Cold race**: a warm-started solve that has not converged within ``cold_race_iter``
+  iterations (the situation changed, e.g. an obstacle appeared) is stopped there and the NLP
+  solved from the cold start; the better of the two is kept. Without it the warm start can hold
+  a robot in the basin of its old plan; stopping it bounds the worst sample.
 - **Cold start** (first sample, or ``warm_start=none``): ``rollout`` simulates the modes held
   uniform from x0, so the dynamics hold from the first iterate; ``hold`` keeps x at x0.
 - **fatrop** (Riccati-based interior point) instead of Ipopt, on the stage-wise NLP of
@@ -34,7 +35,9 @@ import numpy as np
 from formulations.decompose import SubProblem, decomposition_or_reason
 from formulations.problem import Problem, ProblemError
 
+from . import jit as jit_c
 from .base import SolverError
+from .jit import jit_mode
 from .nlp import NlpResult, RelaxedNlp
 
 NLP_SOLVERS = ("ipopt", "fatrop")
@@ -54,9 +57,11 @@ class NlpSettings:
     and the warm start is the primal only, as the paper's); the cold first solve always starts
     from the solver's defaults. ``warm_tol`` is the convergence tolerance of warm-started solves
     (0: ``tol``): in MPC the next sample starts from this solution and refines it, as real-time
-    iterations do, while a cold solve (the first sample, every open-loop solve) meets ``tol``.
-    ``cold_race_iter``: a warm-started solve needing more iterations than this is repeated from
-    the cold start and the better local optimum kept (0: never; see WarmStartedNlp.solve).
+    iterations do, while the first solve after ``reset`` (the first sample, every open-loop
+    solve) meets ``tol``; the cold solve of a race stops at ``warm_tol`` too.
+    ``cold_race_iter``: a warm-started solve not converged within this many iterations is
+    stopped and the NLP solved from the cold start, the better of the two kept (0: never, and
+    warm solves may take ``max_iter``; see WarmStartedNlp.solve).
     ``time_limit_s`` is Ipopt's wall-time limit per solve (fatrop has none).
     ``integrator``/``substeps``: "" / 0 mean the problem's own.
     """
@@ -70,7 +75,7 @@ class NlpSettings:
     warm_tol: float = 1e-5
     cold_race_iter: int = 15
     time_limit_s: float = 60.0
-    jit: bool = False
+    jit: str = "off"
     integrator: str = ""
     substeps: int = 0
 
@@ -85,6 +90,7 @@ class NlpSettings:
             raise ValueError(f"cold_race_iter must be >= 0 (0: never), got {self.cold_race_iter!r}")
         if not 0 <= self.warm_tol < 1:
             raise ValueError(f"warm_tol must be in [0, 1) (0: tol), got {self.warm_tol!r}")
+        object.__setattr__(self, "jit", jit_mode(self.jit))
 
     @property
     def warm_duals(self) -> bool:
@@ -92,24 +98,32 @@ class NlpSettings:
         return self.warm_start != "none" and self.mu_init > 0
 
     @property
-    def own_warm_solver(self) -> bool:
-        """Warm-started solves need options of their own (barrier restart or a looser tolerance)."""
-        return self.warm_start != "none" and (self.warm_duals or (self.warm_tol > 0 and self.warm_tol != self.tol))
+    def warm_max_iter(self) -> int:
+        """The iteration limit of warm-started solves: ``cold_race_iter`` when racing, else max_iter."""
+        return min(self.cold_race_iter, self.max_iter) if self.cold_race_iter > 0 else self.max_iter
 
 
-def solver_options(settings: NlpSettings, warm: bool) -> dict:
-    """The nlpsol options of ``settings.solver``: limits, and for ``warm`` solves the barrier restart
-    and the warm tolerance."""
-    tol = settings.warm_tol if warm and settings.warm_tol > 0 else settings.tol
+STARTS = ("cold", "warm", "race", "finish")
+"""The solves of one sample: ``cold`` (first sample, open loop: meets tol), ``warm`` (from the
+shifted last solution, stops at cold_race_iter when racing), ``race`` (a cold start inside a
+running loop) and ``finish`` (a warm solve stopped at cold_race_iter, continued)."""
+
+
+def solver_options(settings: NlpSettings, start: str) -> dict:
+    """The nlpsol options of ``settings.solver`` for one kind of solve (:data:`STARTS`): limits,
+    tolerance, and for warm-started ones the barrier restart."""
+    warm = start in ("warm", "finish")
+    tol = settings.warm_tol if start != "cold" and settings.warm_tol > 0 else settings.tol
+    max_iter = settings.warm_max_iter if start == "warm" else settings.max_iter
     if settings.solver == "ipopt":
-        ipopt = {"max_iter": settings.max_iter, "tol": tol, "max_wall_time": settings.time_limit_s}
+        ipopt = {"max_iter": max_iter, "tol": tol, "max_wall_time": settings.time_limit_s}
         if warm and settings.warm_duals:
             ipopt.update(warm_start_init_point="yes", mu_init=settings.mu_init,
                          warm_start_bound_push=WARM_BOUND_PUSH, warm_start_bound_frac=WARM_BOUND_PUSH,
                          warm_start_slack_bound_push=WARM_BOUND_PUSH, warm_start_slack_bound_frac=WARM_BOUND_PUSH,
                          warm_start_mult_bound_push=WARM_BOUND_PUSH)
         return {"ipopt": ipopt}
-    fatrop = {"max_iter": settings.max_iter, "tolerance": tol}
+    fatrop = {"max_iter": max_iter, "tolerance": tol}
     if warm and settings.warm_duals:
         fatrop.update(mu_init=settings.mu_init, bound_push=WARM_BOUND_PUSH, bound_frac=WARM_BOUND_PUSH)
     return {"fatrop": fatrop}
@@ -121,33 +135,54 @@ class WarmStartedNlp:
     def __init__(self, problem: Problem, settings: NlpSettings):
         self.settings = settings
         self.nlp = RelaxedNlp(problem, settings.integrator or None, settings.substeps or None, solver=None)
+        self.jit_compiled = False
+        """True once :meth:`use_libraries` loaded the solvers from compiled C."""
         try:
-            self.cold = self.nlp.create_solver(settings.solver, solver_options(settings, warm=False), settings.jit)
-            self.warm = (self.nlp.create_solver(settings.solver, solver_options(settings, warm=True), settings.jit)
-                         if settings.own_warm_solver else self.cold)
+            self._create_solvers(None)
         except RuntimeError as exc:  # fatrop's structure detection refuses a row coupling two stages
             if settings.solver != "fatrop":
                 raise
             raise SolverError(f"nlp=fatrop: the NLP of {problem.scenario!r} is not stage-wise as fatrop needs it "
                               "(a constraint couples two stages, e.g. a last-node constraint on the controls); "
                               "use nlp=ipopt") from None
-        self.nlp.solver = self.cold
         if settings.cold_start == "rollout":
             self.nlp.build_rollout()  # here, not in the first sample
         self._last: NlpResult | None = None
 
-    def warm_up(self) -> None:
-        """One solve at the problem's x0 and default parameters, then forget it: the solvers'
-        one-time costs (first-call allocations) are paid at compile time, not by the first sample."""
-        pr = self.nlp.problem
-        self.solve(pr.x0, 0.0, pr.p_default)
-        if self.warm is not self.cold:
-            self.solve(pr.x0, 0.0, pr.p_default)  # the warm-started solver too
-        self.reset()
+    def _create_solvers(self, library) -> None:
+        """The solvers of :data:`STARTS` (one nlpsol per distinct set of options), from ``library``
+        (compiled C) or interpreted. They all evaluate the same NLP functions."""
+        settings, nlp = self.settings, self.nlp
+        made: dict[str, Any] = {}
+        for start in STARTS:  # solves whose options agree share one nlpsol
+            options = solver_options(settings, start)
+            key = repr(options)
+            if key not in made:
+                made[key] = nlp.create_solver(settings.solver, options, library)
+            setattr(self, start, made[key])
+        nlp.solver = self.cold
 
-    @property
-    def jit_compiled(self) -> bool:
-        return self.nlp.jit_compiled
+    def jit_sources(self) -> list[tuple[Any, str]]:
+        """(solver, file stem) of the solvers whose NLP functions :mod:`solvers.jit` compiles; the
+        other starts' solvers evaluate the cold one's functions (see :meth:`use_libraries`)."""
+        return [(self.cold, f"miocp_{self.settings.solver}")]
+
+    def use_libraries(self, libraries: list) -> None:
+        """Load the solvers from the compiled libraries of :meth:`jit_sources` (a None: stay as is)."""
+        if libraries[0] is not None:
+            self._create_solvers(libraries[0])
+            self.jit_compiled = True
+
+    def warm_up(self) -> None:
+        """One solve of each kind at the problem's x0 and default parameters, then forget them: the
+        solvers' one-time costs (first-call allocations) are paid at compile time, not by a sample."""
+        pr = self.nlp.problem
+        first = self._solve_cold(pr.x0, 0.0, pr.p_default)
+        for solver in {id(s): s for s in (self.warm, self.finish) if s is not self.cold}.values():
+            self._solve_warm(pr.x0, 0.0, pr.p_default, first, solver)
+        if self.race is not self.cold:
+            self._solve_cold(pr.x0, 0.0, pr.p_default, self.race)
+        self.reset()
 
     def reset(self) -> None:
         self._last = None
@@ -160,35 +195,47 @@ class WarmStartedNlp:
     def solve(self, x0: np.ndarray, t0_s: float, p: np.ndarray) -> NlpResult:
         """Solve from x0 at t0_s with parameters p (already validated), warm-started if possible.
 
-        A warm-started solve that needs more than ``settings.cold_race_iter`` iterations signals
+        A warm-started solve not converged within ``settings.cold_race_iter`` iterations signals
         that the situation changed (an obstacle appeared): the warm start may hold the solver in
-        the basin of the old plan, so the NLP is solved from the cold start too and the better
-        local optimum is kept.
+        the basin of the old plan. It is stopped at that limit and the NLP solved from the cold
+        start (:meth:`_race`).
         """
         last, settings = self._last, self.settings
         if last is None or settings.warm_start == "none":
             res = self._solve_cold(x0, t0_s, p)
         else:
             res = self._solve_warm(x0, t0_s, p, last)
-            if 0 < settings.cold_race_iter < res.iterations:
-                cold = self._solve_cold(x0, t0_s, p)
-                cold.iterations += res.iterations
-                if better(cold, res):
-                    res = cold
-                else:
-                    res.iterations = cold.iterations
+            if settings.cold_race_iter > 0 and res.status != "ok":
+                res = self._race(x0, t0_s, p, res)
         if np.isfinite(res.primal).all() and np.isfinite(res.lam_g).all():
             self._last = res
         return res
 
-    def _solve_cold(self, x0: np.ndarray, t0_s: float, p: np.ndarray) -> NlpResult:
-        self.nlp.solver = self.cold
+    def _race(self, x0: np.ndarray, t0_s: float, p: np.ndarray, stopped: NlpResult) -> NlpResult:
+        """The cold solve against a warm solve stopped at its limit. The cold optimum is kept when
+        it converged with an objective no higher than the stopped iterate's (the usual case when
+        an obstacle appears); otherwise the stopped solve is finished from where it stopped, and
+        the better of the two kept (:func:`better`)."""
+        cold = self._solve_cold(x0, t0_s, p, self.race)
+        spent = stopped.iterations + cold.iterations
+        if not (cold.status == "ok" and cold.objective <= stopped.objective) and stopped.status == "limit":
+            finished = self._solve_warm(x0, t0_s, p, stopped, self.finish, shift=False)
+            spent += finished.iterations
+            cold = cold if better(cold, finished) else finished
+        best = cold if better(cold, stopped) else stopped
+        best.iterations = spent
+        return best
+
+    def _solve_cold(self, x0: np.ndarray, t0_s: float, p: np.ndarray, solver=None) -> NlpResult:
+        self.nlp.solver = solver or self.cold
         return self.nlp.solve(x0, t0_s, p, guess=self.cold_guess(x0, t0_s, p))
 
-    def _solve_warm(self, x0: np.ndarray, t0_s: float, p: np.ndarray, last: NlpResult) -> NlpResult:
+    def _solve_warm(self, x0: np.ndarray, t0_s: float, p: np.ndarray, last: NlpResult, solver=None,
+                    shift: bool | None = None) -> NlpResult:
+        """From ``last`` (shifted one interval unless ``shift`` is False), with the warm solver."""
         nlp, settings = self.nlp, self.settings
-        nlp.solver = self.warm
-        shift = settings.warm_start == "shift"
+        nlp.solver = solver or self.warm
+        shift = settings.warm_start == "shift" if shift is None else shift
         guess = nlp.shift(last.primal) if shift else last.primal.copy()
         guess[nlp.idx_x[0]] = x0
         lam_x = lam_g = None
@@ -198,9 +245,11 @@ class WarmStartedNlp:
 
 
 def better(a: NlpResult, b: NlpResult) -> bool:
-    """True if ``a`` is the better of two solves of one NLP: a successful one, then the lower objective."""
-    if (a.status == "ok") != (b.status == "ok"):
-        return a.status == "ok"
+    """True if ``a`` is the better of two solves of one NLP: the less severe status (ok, limit,
+    infeasible, timeout, error), then the lower objective."""
+    rank_a, rank_b = SEVERITY.get(a.status, 4), SEVERITY.get(b.status, 4)
+    if rank_a != rank_b:
+        return rank_a < rank_b
     return bool(np.isfinite(a.objective) and not a.objective >= b.objective)
 
 
@@ -238,8 +287,26 @@ class MpcNlp:
             self.centralized_reason = reason or ("" if subs is not None and len(subs) > 1 else "a single agent")
         problems = [s.problem for s in self.subproblems] if self.subproblems else [problem]
         self.parts = [make(pr, settings) for pr in problems]
+        self.jit_note = self._compile_to_c(settings.jit)
+        """Why the NLP functions run interpreted ("" when compiled to C)."""
         for part in self.parts:
             part.warm_up()
+
+    def _compile_to_c(self, mode: str) -> str:
+        """Load every part's solvers from compiled C (``jit`` on, or auto and small enough); the
+        libraries of all parts are built together, in parallel. Returns why not, or ""."""
+        if mode == "off":
+            return "jit=off"
+        sources = [part.jit_sources() for part in self.parts]
+        flat = [source for part_sources in sources for source in part_sources]
+        if mode == "auto":
+            declined = jit_c.auto_declines([solver for solver, _ in flat])
+            if declined:
+                return f"jit=auto: {declined}"
+        libraries = iter(jit_c.compiled_libraries([solver for solver, _ in flat], [stem for _, stem in flat]))
+        for part, part_sources in zip(self.parts, sources):
+            part.use_libraries([next(libraries) for _ in part_sources])
+        return "" if self.jit_compiled else "the C compiler failed (see the JitWarning)"
 
     @property
     def decomposed(self) -> bool:

@@ -57,16 +57,28 @@ class RtiNlp:
         self.settings = settings
         self.converged = WarmStartedNlp(problem, settings)  # the first sample
         self.nlp = self.converged.nlp
-        self.step = self.nlp.create_solver("sqpmethod", {
+        self._step_options = {
             "qpsol": qpsol, "qpsol_options": {"error_on_fail": False, **QP_OPTIONS[qpsol]},
             "max_iter": 1, "hess_lag": gauss_newton_hessian(self.nlp.expressions),
             "print_header": False, "print_iteration": False, "print_status": False,
-        }, settings.jit)
+        }
+        self.step = self.nlp.create_solver("sqpmethod", self._step_options)
+        self._step_compiled = False
         self._last: NlpResult | None = None
 
     @property
     def jit_compiled(self) -> bool:
-        return self.nlp.jit_compiled
+        return self.converged.jit_compiled and self._step_compiled
+
+    def jit_sources(self) -> list[tuple[ca.Function, str]]:
+        """The converged solve's solvers and the SQP step (see WarmStartedNlp.jit_sources)."""
+        return [*self.converged.jit_sources(), (self.step, "miocp_sqpmethod")]
+
+    def use_libraries(self, libraries: list) -> None:
+        self.converged.use_libraries(libraries[:-1])
+        if libraries[-1] is not None:
+            self.step = self.nlp.create_solver("sqpmethod", self._step_options, libraries[-1])
+            self._step_compiled = True
 
     def reset(self) -> None:
         self._last = None

@@ -8,7 +8,9 @@ Two presets (``preset=``; options you give explicitly win over the preset's):
 
 - ``fast`` (the default): one NLP per robot when no global task couples them (Remark 2), fatrop,
   warm start shifted one interval (primal and dual, small initial barrier), dynamically
-  consistent cold start; see :mod:`solvers.fast_mpc` and docs/fast_mpc.md for what each buys.
+  consistent cold start, cold race on hard samples, NLP functions compiled to C when small
+  enough (``jit=auto``, cached on disk); see :mod:`solvers.fast_mpc` and docs/fast_mpc.md for
+  what each buys.
 - ``paper``: what a straightforward implementation of the paper does: one centralized NLP for
   all robots, Ipopt with its default options, warm-started from the previous sample's solution
   as it is (not shifted). The baseline of the fast-MPC benchmark.
@@ -28,6 +30,7 @@ from formulations.problem import Problem
 
 from .base import Capabilities, Compiled, Solution, Solver, SolverError, check_integrator_option
 from .fast_mpc import WARM_STARTS, MpcNlp, NlpSettings
+from .jit import jit_mode
 from .nlp import RelaxedNlp
 from .rounding import rounding_error, sur
 
@@ -68,10 +71,11 @@ class SurOptions(RelaxedNlpOptions):
     - nlp: ``fatrop`` or ``ipopt``; decompose: one NLP per agent when the problem separates;
     - mu_init: initial barrier of warm-started solves (0: the solver's default, primal-only warm start);
     - warm_tol: tolerance of warm-started solves (0: tol; cold and open-loop solves meet tol);
-    - cold_race_iter: a warm-started solve needing more iterations than this is raced against a
-      cold start, the better local optimum kept (0: never);
+    - cold_race_iter: a warm-started solve not converged within this many iterations is stopped
+      and raced against a cold start, the better kept (0: never);
     - cold_start: ``rollout`` (modes uniform, dynamics simulated from x0) or ``hold`` (x at x0);
-    - jit: the NLP functions compiled to C by the system compiler, cached on disk;
+    - jit: ``auto``, ``on`` (true) or ``off`` (false): the NLP functions compiled to C by the system
+      compiler, cached on disk; auto compiles when they are small enough (:mod:`solvers.jit`);
     - rti: one SQP step per sample (real-time iteration, QP by ``qpsol``) instead of a converged solve.
 
     time_limit_s applies to Ipopt only (fatrop has no time limit).
@@ -84,7 +88,7 @@ class SurOptions(RelaxedNlpOptions):
     warm_tol: float = 1e-5
     cold_race_iter: int = 15
     cold_start: str = "rollout"
-    jit: bool = False
+    jit: bool | str = "auto"
     rti: bool = False
     qpsol: str = "osqp"
 
@@ -92,6 +96,7 @@ class SurOptions(RelaxedNlpOptions):
         super().__post_init__()
         if self.preset not in PRESETS:
             raise ValueError(f"preset must be one of {', '.join(PRESETS)}, got {self.preset!r}")
+        object.__setattr__(self, "jit", jit_mode(self.jit))
         if self.qpsol not in QP_SOLVERS:
             raise ValueError(f"qpsol must be one of {', '.join(QP_SOLVERS)}, got {self.qpsol!r}")
         self.settings()  # nlp, cold_start, mu_init checked there
@@ -107,7 +112,7 @@ class SurOptions(RelaxedNlpOptions):
 PRESETS: dict[str, dict[str, Any]] = {
     "fast": {},
     "paper": {"nlp": "ipopt", "decompose": False, "warm_start": "previous", "mu_init": 0.0, "warm_tol": 0.0,
-              "cold_race_iter": 0, "cold_start": "hold", "jit": False, "rti": False},
+              "cold_race_iter": 0, "cold_start": "hold", "jit": "off", "rti": False},
 }
 """What each preset sets (``fast`` is the defaults of :class:`SurOptions`)."""
 
@@ -160,6 +165,7 @@ class SurCompiled(Compiled):
         self.options = options
         self.mpc = MpcNlp(problem, options.settings(), decompose=options.decompose,
                           part_factory=self._rti_part if options.rti else None)
+        round_plan(problem, np.ones((problem.n_intervals, problem.nw)))  # SUR's compiled kernel loads now
 
     def _rti_part(self, problem: Problem, settings: NlpSettings):
         from .rti import RtiNlp

@@ -3,12 +3,20 @@
 from __future__ import annotations
 
 import json
+import os
 import sys
 from pathlib import Path
 
 import pytest
 
 sys.path.insert(0, str(Path(__file__).parent))  # helpers and test plugins (plugins_for_tests:Class)
+
+# sur's default jit=auto would spend most of a fresh CI run in gcc (each NSB robot's NLP is ~10 s
+# of C, and the tests build dozens of problems); tests run the NLP functions interpreted, which
+# gives the same numbers. Workers of the harness inherit this. The tests of jit itself ask for
+# jit=on or unset this (tests/test_fast_mpc.py), and the measured fast-MPC benchmark runs the
+# real default.
+os.environ.setdefault("MIOCP_BENCH_JIT", "off")
 
 from tests_helpers import run_cli  # noqa: E402
 

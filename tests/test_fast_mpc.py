@@ -150,7 +150,7 @@ def test_fatrop_finds_the_stages_and_the_ipopt_optimum():
     x0 = NEAR_OBSTACLE_X[sub.states]
     nlp = RelaxedNlp(sub.problem, solver="fatrop")
     res = nlp.solve(x0, 4.3, p)
-    stats = nlp.solver.stats()
+    stats = nlp.last_stats
     n = problem.n_intervals
     assert stats["N"] == n and list(stats["nx"]) == [2] * (n + 1)
     assert list(stats["nu"]) == [3] * n + [1]  # slack and two modes per interval; the last node's slack
@@ -300,6 +300,107 @@ def test_a_failing_compiler_warns_and_stays_interpreted(tmp_path, monkeypatch):
         compiled = solvers.get("sur")(jit=True).compile(problem)
     assert not compiled.mpc.jit_compiled
     assert compiled.solve(problem.x0, 0.0, problem.p_default).status == "ok"
+
+
+def test_jit_auto_compiles_small_nlps_and_gives_the_interpreted_numbers(tmp_path, monkeypatch):
+    """The default ``jit=auto``: both agents of a decomposed problem are built in one go (their
+    code differs: two libraries), loaded, and give the interpreted solver's closed loop."""
+    if jit.c_compiler() is None:
+        pytest.skip("no C compiler here")
+    monkeypatch.setenv("MIOCP_BENCH_CACHE", str(tmp_path))
+    monkeypatch.delenv(jit.ENV, raising=False)
+    problem = two_lanes()
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        compiled = solvers.get("sur")().compile(problem)
+    assert compiled.mpc.decomposed and compiled.mpc.jit_compiled and compiled.mpc.jit_note == ""
+    assert len(list(tmp_path.glob("*.so"))) == 2
+    interpreted = solvers.get("sur")(jit="off").compile(problem)
+    assert not interpreted.mpc.jit_compiled and interpreted.mpc.jit_note == "jit=off"
+    a, b = closed_loop(problem, compiled), closed_loop(problem, interpreted)
+    np.testing.assert_array_equal(a.w, b.w)
+    np.testing.assert_allclose(a.x, b.x, rtol=0, atol=1e-12)
+
+
+def test_jit_auto_stays_interpreted_for_big_nlps_without_a_compiler_or_when_told(tmp_path, monkeypatch):
+    """auto never warns: it declines big NLPs (instruction count), a machine without a compiler and
+    $MIOCP_BENCH_JIT=off, and says why in ``jit_note``; nothing is written to the cache."""
+    monkeypatch.setenv("MIOCP_BENCH_CACHE", str(tmp_path))
+    monkeypatch.delenv(jit.ENV, raising=False)
+    problem = toy_problem()
+    cases = [("AUTO_MAX_INSTRUCTIONS", 10, "instructions > 10"), ("c_compiler", lambda: None, "no C compiler")]
+    for name, value, reason in cases:
+        with monkeypatch.context() as m, warnings.catch_warnings():
+            m.setattr(jit, name, value)
+            warnings.simplefilter("error")
+            compiled = solvers.get("sur")().compile(problem)
+        assert not compiled.mpc.jit_compiled and reason in compiled.mpc.jit_note
+    monkeypatch.setenv(jit.ENV, "off")
+    compiled = solvers.get("sur")().compile(problem)
+    assert not compiled.mpc.jit_compiled and "MIOCP_BENCH_JIT=off" in compiled.mpc.jit_note
+    assert not list(tmp_path.iterdir())
+    assert compiled.solve(problem.x0, 0.0, problem.p_default).status == "ok"
+
+
+def test_jit_option_words():
+    assert [solvers.get("sur")(jit=v).options.jit for v in (True, False, "auto", "on", "false")] == \
+        ["on", "off", "auto", "on", "off"]
+    assert json.loads(solvers.get("sur")(jit="true").options_json()) == {"jit": "on"}
+    name, options = solvers.parse_spec("sur[jit=off]")
+    assert solvers.get(name)(**options).options.jit == "off"
+    with pytest.raises(SolverError, match="jit must be one of auto, on, off"):
+        solvers.get("sur")(jit="sometimes")
+
+
+# --------------------------------------------------------------------------- per-call overhead
+def test_buffered_call_gives_the_bits_of_a_plain_nlpsol_call():
+    """RelaxedNlp.solve goes through CasADi's FunctionBuffer; a plain ``solver(**args)`` call with
+    the same inputs gives the same numbers to the last bit, and the stats of that solve."""
+    problem = formulations.build("nsb_static")
+    sub = decompose(problem)[1]
+    p = problem.environment.measure(4.3, NEAR_OBSTACLE_X, {})[sub.parameters]
+    x0 = NEAR_OBSTACLE_X[sub.states]
+    nlp = RelaxedNlp(sub.problem, solver="fatrop")
+    for guess in (nlp.rollout_guess(x0, 4.3, p), nlp.initial_guess(x0)):  # the second overwrites the first's inputs
+        res = nlp.solve(x0, 4.3, p, guess=guess)
+        plain = nlp.solver(x0=guess, p=nlp.parameters(x0, 4.3, p), lbx=nlp.lbx, ubx=nlp.ubx, lbg=nlp.lbg, ubg=nlp.ubg)
+        np.testing.assert_array_equal(res.primal, np.asarray(plain["x"]).ravel())
+        np.testing.assert_array_equal(res.lam_g, np.asarray(plain["lam_g"]).ravel())
+        assert res.objective == float(plain["f"])
+        assert res.iterations == nlp.solver.stats()["iter_count"] == nlp.last_stats["iter_count"] > 3
+
+
+# --------------------------------------------------------------------------- the cold race
+def _result(status: str, objective: float, iterations: int):
+    from solvers.nlp import NlpResult
+
+    z = np.zeros(1)
+    return NlpResult(status, status, z, z, z, z, objective, iterations, 0.0, z, z, z)
+
+
+@pytest.mark.parametrize("cold, finished, expect, finishes", [
+    (("ok", 0.9), None, "cold", False),          # the usual case: the obstacle appeared, cold wins
+    (("ok", 1.1), ("ok", 1.0), "finished", True),  # the stopped iterate was better: finished, kept
+    (("ok", 1.1), ("ok", 1.2), "cold", True),      # finished but worse than the cold optimum
+    (("error", 0.5), ("ok", 1.0), "finished", True),  # a failed cold start never wins
+    (("error", 0.5), ("limit", 0.9), "finished", True),  # nothing converged: the least severe, then the lowest
+])
+def test_the_race_keeps_the_better_of_cold_and_finished_warm_solves(monkeypatch, cold, finished, expect, finishes):
+    """WarmStartedNlp._race's policy on synthetic solves (stopped warm solve: limit, objective 1.0,
+    16 iterations); iterations count every solve of the sample."""
+    from solvers.fast_mpc import WarmStartedNlp
+
+    part = WarmStartedNlp(toy_problem(), NlpSettings())
+    stopped = _result("limit", 1.0, 16)
+    results = {"cold": _result(cold[0], cold[1], 11),
+               "finished": _result(*finished, 4) if finished else None, "stopped": stopped}
+    calls = []
+    monkeypatch.setattr(part, "_solve_cold", lambda *a, **k: results["cold"])
+    monkeypatch.setattr(part, "_solve_warm", lambda *a, **k: calls.append(k) or results["finished"])
+    best = part._race(np.zeros(1), 0.0, np.zeros(0), stopped)
+    assert best is results[expect]
+    assert bool(calls) == finishes and all(c.get("shift") is False for c in calls)
+    assert best.iterations == 16 + 11 + (4 if finishes else 0)
 
 
 # --------------------------------------------------------------------------- closed loop

@@ -12,7 +12,8 @@ with the speed-up (baseline mean / mean). Measure with::
     pytest tests/benchmarks/test_bench_fast_mpc.py --benchmark-enable --benchmark-only
 
 In the normal (--benchmark-disable) run each body runs once on a 0.5 s closed loop (10 samples),
-and the compiled-C configuration is skipped (it compiles on first use).
+interpreted (tests/conftest.py sets MIOCP_BENCH_JIT=off: no gcc in CI); measured runs use the
+real default, whose NLP functions are compiled to C on first use and cached.
 """
 
 from __future__ import annotations
@@ -29,8 +30,8 @@ from tests_helpers import bench_info
 BASELINE = "sur[preset=paper]"
 CONFIGS = {
     "baseline": BASELINE,
-    "fast": "sur",                              # the default: per robot, fatrop, shifted warm start
-    "fast_jit": "sur[jit=true]",                # + NLP functions compiled to C (cached on disk)
+    "fast": "sur",                              # the default: per robot, fatrop, shifted warm start, compiled C
+    "fast_interpreted": "sur[jit=off]",         # the same, NLP functions interpreted by CasADi
     "centralized_fatrop": "sur[decompose=false]",
     "ipopt_per_robot": "sur[nlp=ipopt]",
     "rti": "sur[rti=true]",                     # one SQP step per sample
@@ -59,9 +60,9 @@ def _run(spec: str, problem) -> tuple:
 
 @pytest.mark.parametrize("scenario", ["nsb_static", "nsb_dynamic"])
 @pytest.mark.parametrize("config", list(CONFIGS))
-def test_bench_fast_mpc_closed_loop(benchmark, enabled, scenario, config):
-    if config == "fast_jit" and not enabled:
-        pytest.skip("compiles the NLP functions with the C compiler on first use: measured runs only")
+def test_bench_fast_mpc_closed_loop(benchmark, enabled, monkeypatch, scenario, config):
+    if enabled:  # measure the defaults users get: jit=auto compiles the NLP functions (cached on disk)
+        monkeypatch.delenv("MIOCP_BENCH_JIT", raising=False)
     problem = formulations.build(scenario) if enabled else formulations.build(scenario, t_final_s=0.5)
     base = _baseline(problem)  # measured in this run, on this machine: the ratio is what counts
     compiled, compile_s = _run(CONFIGS[config], problem)

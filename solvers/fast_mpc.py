@@ -26,6 +26,7 @@ Everything symbolic is built in ``__init__`` (compile time); a sample only evalu
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
@@ -168,10 +169,17 @@ class WarmStartedNlp:
         return [(self.cold, f"miocp_{self.settings.solver}")]
 
     def use_libraries(self, libraries: list) -> None:
-        """Load the solvers from the compiled libraries of :meth:`jit_sources` (a None: stay as is)."""
-        if libraries[0] is not None:
+        """Load the solvers from the compiled libraries of :meth:`jit_sources` (a None: stay as is;
+        a library that does not load, e.g. damaged in the cache: a JitWarning, interpreted)."""
+        if libraries[0] is None:
+            return
+        try:
             self._create_solvers(libraries[0])
             self.jit_compiled = True
+        except RuntimeError as exc:
+            warnings.warn(f"jit: {libraries[0]} does not load ({str(exc).strip().splitlines()[-1]}); "
+                          "the NLP functions stay interpreted", jit_c.JitWarning, stacklevel=2)
+            self._create_solvers(None)
 
     def warm_up(self) -> None:
         """One solve of each kind at the problem's x0 and default parameters, then forget them: the
@@ -306,7 +314,7 @@ class MpcNlp:
         libraries = iter(jit_c.compiled_libraries([solver for solver, _ in flat], [stem for _, stem in flat]))
         for part, part_sources in zip(self.parts, sources):
             part.use_libraries([next(libraries) for _ in part_sources])
-        return "" if self.jit_compiled else "the C compiler failed (see the JitWarning)"
+        return "" if self.jit_compiled else "the C libraries could not be built or loaded (see the JitWarning)"
 
     @property
     def decomposed(self) -> bool:

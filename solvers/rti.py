@@ -16,6 +16,7 @@ converged solve is measured in docs/fast_mpc.md.
 from __future__ import annotations
 
 import time
+import warnings
 
 import casadi as ca
 import numpy as np
@@ -23,6 +24,7 @@ import numpy as np
 from formulations.problem import Problem
 
 from .fast_mpc import NlpSettings, WarmStartedNlp
+from .jit import JitWarning
 from .nlp import NlpResult
 
 QP_OPTIONS = {
@@ -76,9 +78,14 @@ class RtiNlp:
 
     def use_libraries(self, libraries: list) -> None:
         self.converged.use_libraries(libraries[:-1])
-        if libraries[-1] is not None:
+        if libraries[-1] is None:
+            return
+        try:
             self.step = self.nlp.create_solver("sqpmethod", self._step_options, libraries[-1])
             self._step_compiled = True
+        except RuntimeError as exc:
+            warnings.warn(f"jit: {libraries[-1]} does not load ({str(exc).strip().splitlines()[-1]}); "
+                          "the SQP step stays interpreted", JitWarning, stacklevel=2)
 
     def reset(self) -> None:
         self._last = None

@@ -302,6 +302,20 @@ def test_a_failing_compiler_warns_and_stays_interpreted(tmp_path, monkeypatch):
     assert compiled.solve(problem.x0, 0.0, problem.p_default).status == "ok"
 
 
+def test_a_damaged_library_in_the_cache_warns_and_stays_interpreted(tmp_path, monkeypatch):
+    if jit.c_compiler() is None:
+        pytest.skip("no C compiler here")
+    monkeypatch.setenv("MIOCP_BENCH_CACHE", str(tmp_path))
+    problem = toy_problem()
+    assert solvers.get("sur")(jit="on").compile(problem).mpc.jit_compiled
+    (library,) = tmp_path.glob("*.so")
+    library.write_bytes(b"not a shared library")
+    with pytest.warns(jit.JitWarning, match="does not load"):
+        compiled = solvers.get("sur")(jit="on").compile(problem)
+    assert not compiled.mpc.jit_compiled
+    assert compiled.solve(problem.x0, 0.0, problem.p_default).status == "ok"
+
+
 def test_jit_auto_compiles_small_nlps_and_gives_the_interpreted_numbers(tmp_path, monkeypatch):
     """The default ``jit=auto``: both agents of a decomposed problem are built in one go (their
     code differs: two libraries), loaded, and give the interpreted solver's closed loop."""

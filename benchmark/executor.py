@@ -52,6 +52,7 @@ def _worker_env() -> dict[str, str]:
     BLAS/OpenMP thread per run so that ``--jobs N`` means N busy cores, not N x threads."""
     env = dict(os.environ)
     env["PYTHONPATH"] = os.pathsep.join(p for p in sys.path if p)
+    env["MIOCP_BENCH_PARENT_PID"] = str(os.getpid())  # the worker exits if this process is already gone
     for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS"):
         env.setdefault(var, "1")
     return env
@@ -104,10 +105,45 @@ class _LiveWorkers:
 
 LIVE = _LiveWorkers()
 
+RUN_FOLDER_PREFIX = "miocp-run-"
+"""Each run's exchange folder is ``<tmp>/miocp-run-<pid>-<random>``, <pid> the process that made it."""
+_swept = False
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # somebody else's live process
+        return True
+    return True
+
+
+def sweep_stale_run_folders(tmp_dir: Path | None = None) -> list[Path]:
+    """Remove the run folders whose making process is gone (a suite killed with kill -9 cannot
+    remove its own); returns what was removed. Folders of live processes are left alone."""
+    removed = []
+    for folder in Path(tmp_dir or tempfile.gettempdir()).glob(f"{RUN_FOLDER_PREFIX}*"):
+        pid = folder.name[len(RUN_FOLDER_PREFIX):].split("-", 1)[0]
+        if pid.isdigit() and not _alive(int(pid)):
+            shutil.rmtree(folder, ignore_errors=True)
+            removed.append(folder)
+    return removed
+
+
+def _run_folder() -> Path:
+    """A fresh exchange folder for one run; the first of a process also sweeps stale ones."""
+    global _swept
+    if not _swept:
+        _swept = True
+        sweep_stale_run_folders()
+    return Path(tempfile.mkdtemp(prefix=f"{RUN_FOLDER_PREFIX}{os.getpid()}-"))
+
 
 def execute_isolated(case: Case, timeout_s: float | None = None) -> RunResult:
     """Run one case in a fresh worker process; always returns a row (ok, timeout or error)."""
-    folder = Path(tempfile.mkdtemp(prefix="miocp-run-"))
+    folder = _run_folder()
     start = time.perf_counter()
     try:
         (folder / "case.json").write_text(json.dumps(asdict(case)), encoding="utf-8")

@@ -12,17 +12,26 @@ from __future__ import annotations
 import ctypes
 import faulthandler
 import json
+import os
 import signal
 import sys
 from pathlib import Path
 
 
+PARENT_ENV = "MIOCP_BENCH_PARENT_PID"
+"""The suite process that started this worker (set by benchmark.executor)."""
+
+
 def _die_with_parent() -> None:
-    """Linux: get SIGKILL when the parent dies (a ``kill -9`` of the suite leaves no orphan runs)."""
+    """Linux: get SIGKILL when the parent dies (a ``kill -9`` of the suite leaves no orphan runs).
+    A parent that died before this was set (while Python started) is noticed here: exit at once."""
     try:
         ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
     except (OSError, AttributeError):
         pass
+    parent = os.environ.get(PARENT_ENV, "")
+    if parent.isdigit() and os.getppid() != int(parent):
+        os._exit(1)
 
 
 def main(folder: str) -> int:

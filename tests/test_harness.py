@@ -95,9 +95,10 @@ def _wait_for_rows(directory: Path, n: int, proc: subprocess.Popen, limit_s: flo
 
 
 def test_a_run_killed_with_sigkill_resumes_with_every_run_exactly_once(tmp_path):
-    out = tmp_path / "killed"
+    out, tmp = tmp_path / "killed", tmp_path / "tmp"
+    tmp.mkdir()
     exe = Path(sys.executable).with_name("miocp-bench")
-    env = {**os.environ, "PYTHONPATH": str(TESTS)}
+    env = {**os.environ, "PYTHONPATH": str(TESTS), "TMPDIR": str(tmp)}
     args = ["run", *SMALL, "--solver", "plugins_for_tests:SleepySolver[seconds=0.4]", "--repetitions", "8",
             "--out", str(out), "--no-report", "--quiet"]
     proc = subprocess.Popen([str(exe), *args], env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
@@ -106,7 +107,11 @@ def test_a_run_killed_with_sigkill_resumes_with_every_run_exactly_once(tmp_path)
     proc.wait()
     before = check_folder(out)  # intact after the kill
     assert 3 <= len(before) < 8
-    resumed = run_cli("run", "--resume", str(out), "--json", "--no-report")
+    assert len(list(tmp.glob(f"miocp-run-{proc.pid}-*"))) == 1  # the killed run's exchange folder is left over
+    with pytest.MonkeyPatch.context() as m:
+        m.setenv("TMPDIR", str(tmp))
+        resumed = run_cli("run", "--resume", str(out), "--json", "--no-report")
+    assert not list(tmp.glob("miocp-run-*")), list(tmp.rglob("*"))  # the dead run's swept, the new ones removed
     assert resumed.returncode == 0, resumed.stderr
     new = json_rows(resumed)
     assert len(new) == 8 - len(before)  # only the missing runs ran

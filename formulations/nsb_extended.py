@@ -418,6 +418,63 @@ def build_crossing(n_robots: int = 3, params: CrossingParams | None = None, scen
     return build_crossing_from_params(prm, scenario or f"nsb_crossing_{prm.n_robots}")
 
 
+@dataclass
+class _CrossingRobot:
+    """One robot's share of the crossing problem: its mode fields and names, cost, soft rows and outputs."""
+
+    mode_dynamics: list
+    names: list
+    descriptions: list
+    safe_field: ca.SX        # the field of its safe mode (for the FSM supervisor's approach test)
+    cost: ca.SX
+    soft_obstacle: ca.SX
+    soft_robot: ca.SX | None
+    d_obstacle: ca.SX
+    seen: ca.SX
+    tracking: ca.SX
+    clearance: list          # obstacle (and neighbour) clearance
+    threat_seen: list
+
+
+def _crossing_robot(i: int, prm: CrossingParams, layout, world: FieldWorld, p: ca.SX, t: ca.SX,
+                    positions: list, safe_mode: str) -> _CrossingRobot:
+    """Robot i's tasks (obstacle, optional neighbour collision, motion), their composite modes and terms."""
+    n, k_par, k6 = prm.n_robots, world.params_per_robot, len(PARAMS_PER_ROBOT)
+    pos = positions[i]
+    pi = p[k_par * i: k_par * (i + 1)]
+    obstacle = pi[0:2] + pi[2:4] * (t - pi[5])
+    seen = pi[4]
+    reference = ca.DM(layout.reference_starts_m[i]) + ca.DM(layout.reference_velocity_mps) * t
+    tasks = [obstacle_task(pos, obstacle, prm.safe_distance_m, prm.lambda_obstacle, activation=seen)]
+    d_obstacle = distance(pos, obstacle)
+    clearance, threat_seen, soft_robot = [d_obstacle - prm.safe_distance_m], [seen], None
+    if prm.robot_task:
+        neighbour_seen = pi[k6]
+        k_hot = k6 + len(NEIGHBOUR_PARAMS)
+        neighbour = sum((pi[k_hot + j] * positions[j] for j in range(n) if j != i), pi[k6 + 1: k6 + 3])
+        tasks.append(collision_task(pos, neighbour, pos, prm.robot_safe_distance_m, prm.lambda_robot,
+                                    activation=neighbour_seen))
+        d_robot = distance(pos, neighbour)
+        clearance.append(d_robot - prm.robot_safe_distance_m)
+        threat_seen.append(neighbour_seen)
+        soft_robot = neighbour_seen * (d_robot - prm.robot_safe_distance_m)
+    tasks.append(motion_task(pos, reference, t, prm.lambda_motion))
+    fields, names, descriptions, safe_field = [], [], [], ca.SX.zeros(2 * n)
+    for order, velocity in composite_tasks(tasks, prm.projection):
+        name = PAPER_MODE_NAMES[order] if len(tasks) == 2 else mode_name(order)
+        field_i = ca.SX.zeros(2 * n)
+        field_i[2 * i: 2 * i + 2] = velocity
+        fields.append(field_i)
+        names.append(name)
+        descriptions.append(mode_description(order))
+        if name == safe_mode:
+            safe_field = safe_field + field_i
+    error = reference - pos
+    return _CrossingRobot(fields, names, descriptions, safe_field, prm.tracking_weight * ca.dot(error, error),
+                          seen * (d_obstacle - prm.safe_distance_m), soft_robot, d_obstacle, seen,
+                          ca.norm_2(error), clearance, threat_seen)
+
+
 def build_crossing_from_params(prm: CrossingParams, scenario: str = "custom") -> Problem:
     """The crossing problem of ``prm``: per-robot mode groups, separable unless ``robot_task``."""
     layout = generate_crossing(prm)
@@ -426,7 +483,6 @@ def build_crossing_from_params(prm: CrossingParams, scenario: str = "custom") ->
                        prm.seed if prm.noise_seed is None else prm.noise_seed,
                        robots_as_obstacles=prm.robots_as_obstacles and not prm.robot_task,
                        neighbour_slots=prm.robot_task)
-    k_par, k6 = world.params_per_robot, len(PARAMS_PER_ROBOT)
     t = ca.SX.sym("t")
     x = ca.SX.sym("x", 2 * n)
     p = ca.SX.sym("p", world.n_params)
@@ -436,49 +492,18 @@ def build_crossing_from_params(prm: CrossingParams, scenario: str = "custom") ->
     else:
         safe_mode, threats = "B", (Threat("obstacle near", "A"),)
     preference = (safe_mode, *(th.mode for th in threats))
-    mode_dynamics, mode_costs, groups, agents, cost = [], [], [], [], 0
-    soft_obstacle, soft_robot, distances, seen_all, tracking = [], [], [], [], []
-    clearance, threat_seen, safe_velocity = [], [], ca.SX.zeros(2 * n)
-    for i in range(n):
-        pos = positions[i]
-        pi = p[k_par * i: k_par * (i + 1)]
-        obstacle = pi[0:2] + pi[2:4] * (t - pi[5])
-        seen = pi[4]
-        reference = ca.DM(layout.reference_starts_m[i]) + ca.DM(layout.reference_velocity_mps) * t
-        tasks = [obstacle_task(pos, obstacle, prm.safe_distance_m, prm.lambda_obstacle, activation=seen)]
-        d_obstacle = distance(pos, obstacle)
-        clearance.append(d_obstacle - prm.safe_distance_m)
-        threat_seen.append(seen)
-        if prm.robot_task:
-            neighbour_seen = pi[k6]
-            k_hot = k6 + len(NEIGHBOUR_PARAMS)
-            neighbour = sum((pi[k_hot + j] * positions[j] for j in range(n) if j != i), pi[k6 + 1: k6 + 3])
-            tasks.append(collision_task(pos, neighbour, pos, prm.robot_safe_distance_m, prm.lambda_robot,
-                                        activation=neighbour_seen))
-            d_robot = distance(pos, neighbour)
-            clearance.append(d_robot - prm.robot_safe_distance_m)
-            threat_seen.append(neighbour_seen)
-            soft_robot.append(neighbour_seen * (d_robot - prm.robot_safe_distance_m))
-        tasks.append(motion_task(pos, reference, t, prm.lambda_motion))
-        names, descriptions = [], []
-        for order, velocity in composite_tasks(tasks, prm.projection):
-            name = PAPER_MODE_NAMES[order] if len(tasks) == 2 else mode_name(order)
-            field_i = ca.SX.zeros(2 * n)
-            field_i[2 * i: 2 * i + 2] = velocity
-            mode_dynamics.append(field_i)
-            names.append(name)
-            descriptions.append(mode_description(order))
-            if name == safe_mode:
-                safe_velocity = safe_velocity + field_i
-        mode_costs += preference_costs(names, preference, prm.preference_weight)
-        groups.append(ModeGroup(f"robot{i + 1}", tuple(names), tuple(descriptions)))
-        agents.append(Agent(f"robot{i + 1}", (2 * i, 2 * i + 1), i, world.robot_parameters(i)))
-        error = reference - pos
-        cost = cost + prm.tracking_weight * ca.dot(error, error)
-        soft_obstacle.append(seen * (d_obstacle - prm.safe_distance_m))
-        distances.append(d_obstacle)
-        seen_all.append(seen)
-        tracking.append(ca.norm_2(error))
+    robots = [_crossing_robot(i, prm, layout, world, p, t, positions, safe_mode) for i in range(n)]
+    mode_dynamics = [f for r in robots for f in r.mode_dynamics]
+    mode_costs = [c for r in robots for c in preference_costs(r.names, preference, prm.preference_weight)]
+    groups = [ModeGroup(f"robot{i + 1}", tuple(r.names), tuple(r.descriptions)) for i, r in enumerate(robots)]
+    agents = [Agent(f"robot{i + 1}", (2 * i, 2 * i + 1), i, world.robot_parameters(i)) for i in range(n)]
+    cost = sum((r.cost for r in robots), ca.SX(0))
+    soft_obstacle = [r.soft_obstacle for r in robots]
+    soft_robot = [r.soft_robot for r in robots if r.soft_robot is not None]
+    distances, seen_all, tracking = [r.d_obstacle for r in robots], [r.seen for r in robots], [r.tracking for r in robots]
+    clearance = [c for r in robots for c in r.clearance]
+    threat_seen = [s_ for r in robots for s_ in r.threat_seen]
+    safe_velocity = sum((r.safe_field for r in robots), ca.SX.zeros(2 * n))
     distance_out = _clearances_outputs(distances, seen_all)
     constraints = [PathConstraint("safe_distance", ca.vertcat(*soft_obstacle), soft=True, slack_weight=prm.slack_weight)]
     if prm.robot_task:

@@ -7,7 +7,8 @@ user chose (problem, scenario, solver names, options, error messages) reaches th
 
 A results folder's page has one section per problem / scenario / mode: the summary table
 (``reports.summary``), then figures. NSB closed-loop runs get the paper's figures, each solver
-side by side with the logic baseline (``reports.nsb_figures``); open-loop runs get state and mode
+side by side with the logic baseline (``reports.nsb_figures``; with more than three robots two
+solvers share a block with it, see ``PAIRED_MAX_ROBOTS``); open-loop runs get state and mode
 trajectories over the relaxed solution and cost / eta / gap bars (``reports.figures``).
 """
 
@@ -26,7 +27,7 @@ from benchmark.storage import atomic_write_text, load_results
 from . import figures, nsb_figures
 from .metadata import run_metadata
 from .pytest_benchmark import ReportError, render_pytest_benchmark
-from .runs import Run, baseline, load_runs
+from .runs import Run, baseline, load_runs, robots
 from .scenario import ScenarioInfo, scenario_info
 from .summary import Table, summary_table
 
@@ -85,26 +86,53 @@ FIGURELESS_SOLVERS = ("fixed",)
 a fixed priority order per mode would multiply the figures (six for h = 3) and the report's size."""
 
 
+PAIRED_MAX_ROBOTS = 3
+"""Sections with at most this many robots (the paper's) show each solver beside the baseline in
+a block of its own; bigger ones draw SOLVERS_PER_BLOCK solvers and the baseline in one set of
+figures, so that the baseline's many robots are drawn once for them instead of once per solver."""
+SOLVERS_PER_BLOCK = 2
+"""Solvers in one block of a many-robot section: with the baseline, one row of three path panels."""
+
+
+def _comparisons(others: list[Run], base: Run | None) -> list[list[Run]]:
+    """The runs of each figure block: each solver with the baseline (the paper's layout), or,
+    for more than PAIRED_MAX_ROBOTS robots, SOLVERS_PER_BLOCK solvers with the baseline."""
+    if not others:
+        return [[base]] if base is not None else []
+    many = max(len(robots(r.frame)) for r in others) > PAIRED_MAX_ROBOTS
+    size = SOLVERS_PER_BLOCK if many else 1
+    chunks = [others[k: k + size] for k in range(0, len(others), size)]
+    return [chunk + [base] if base is not None else chunk for chunk in chunks]
+
+
+def _heading(runs: list[Run], base: Run | None) -> str:
+    """A block's heading: ``sur vs logic``, or ``sur, cia vs logic`` for several solvers."""
+    solvers = [r.name for r in runs if r is not base]
+    if base is None or not solvers:
+        return " vs ".join(r.name for r in runs)
+    return f"{', '.join(solvers)} vs {base.name}"
+
+
 def _modes_caption(info: ScenarioInfo) -> str:
     return "; ".join(f"{mode}: {text}" for mode, text in info.mode_descriptions)
 
 
 def _nsb_closed_loop(runs: list[Run], info: ScenarioInfo) -> list[Block]:
-    """Per solver, the paper's figures side by side with the logic baseline; then solve times."""
+    """Per solver, the paper's figures side by side with the logic baseline (all solvers in one
+    block for many robots, see ``_comparisons``); then solve times."""
     base = baseline(runs)
     others = [r for r in runs if r.frame is not None and r is not base]
     supervisors = [r for r in others if r.solver not in FIGURELESS_SOLVERS]
     left_out = [r for r in others if r.solver in FIGURELESS_SOLVERS] if supervisors else []
     others = supervisors or others  # fixed priority orders get figures only when nothing else is there
-    comparisons = [[r, base] if base is not None else [r] for r in others] or ([[base]] if base else [])
+    comparisons = _comparisons(others, base)
     d = f"d = {info.safe_distance_m:g} m" if info.safe_distance_m else "the safe distance"
     modes = _modes_caption(info)
     zoom = (f" Time axes are zoomed to each robot's obstacle encounter (within {nsb_figures.near_radius_m(info):g} m "
             f"of an obstacle, ±{nsb_figures.ENCOUNTER_PAD_S:g} s) when that is a short part of the run.")
     blocks = []
     for pair in comparisons:
-        heading = " vs ".join(r.name for r in pair)
-        block = Block(heading)
+        block = Block(_heading(pair, base))
         _add(block, "Robot paths", f"Paths of every robot (start: open circle), references dashed, obstacles with "
              f"their safe-distance circles ({d}); as Figs. 4 and 8 of Chen et al. 2020.",
              lambda: nsb_figures.paths_figure(pair, info))

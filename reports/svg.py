@@ -4,6 +4,10 @@ Why a module of its own: a report holds many SVGs in one document, so element id
 collide between them; text is drawn as glyph paths (the page looks the same in every browser,
 with no font to fetch), and the comments matplotlib writes beside each glyph run (the label
 text) are dropped so that no user string travels into the page outside Jinja2's escaping.
+
+Most of a report figure's bytes are text machinery, not data: glyph outlines, one ``<use>`` per
+character, style attributes and matplotlib's indentation. ``to_svg`` therefore also compacts
+what matplotlib writes without changing the picture (see ``compact``).
 """
 
 from __future__ import annotations
@@ -41,15 +45,31 @@ STYLE = {
 FIGURE_WIDTH_IN = 11.0
 """Width of a full-width figure in inches; the page is laid out for about 1100 px."""
 
+GLYPH_STEP = 16
+"""Glyph outlines (matplotlib's 1/64 font units) are stored in steps of this many units: 1/4 of
+the text run's unit, about 0.02 pt for 9-10 pt text; two digits a number instead of four."""
+
 MAX_POINTS = 2000
 """A line drawn with more points than this is decimated (min/max per bucket) to keep SVGs small."""
 
 P = ParamSpec("P")
 R = TypeVar("R")
 _COUNTER = itertools.count()
-_ID = re.compile(r'\bid="([^"]+)"')
+_ID = re.compile(r'\sid="([^"]+)"')
 _COMMENT = re.compile(r"<!--.*?-->", re.S)
+_LINK = re.compile(r'(?:xlink:)?href="#([^"]+)"|url\(#([^)]+)\)')
+_METADATA = re.compile(r"<metadata>.*?</metadata>", re.S)
+_BETWEEN_TAGS = re.compile(r">\s+<")
 _PATH_DATA = re.compile(r'\bd="([^"]*)"')
+_GLYPH = re.compile(r'd="([-\d\sMLQCz]*)" transform="scale\(0\.015625\)"')
+_INTEGER = re.compile(r"-?\d+")
+_PATH_COMMAND = re.compile(r"([MmLlHhVvCcSsQqTtAaZz])([^MmLlHhVvCcSsQqTtAaZz]*)")
+_GROUP_TAG = re.compile(r"(<g>|<g [^>]*[^/]>|</g>)")
+_TRANSLATE = re.compile(r"translate\(([^)]*)\)")
+_POSITION = re.compile(r'\b([xy])="(-?\d+\.\d+)"')
+_USE_MOVED = re.compile(r'<use (href="[^"]+") transform="translate\((\S+?)(?: (\S+?))?\)"/>')
+_STYLE = re.compile(r'\bstyle="([^"]*)"')
+_STYLE_SPACE = re.compile(r"\s*([:;,])\s*")
 _DECIMAL = re.compile(r"-?\d+\.\d+")
 
 
@@ -70,24 +90,88 @@ def to_svg(fig: Figure) -> str:
     finally:
         plt.close(fig)
     svg = buf.getvalue()
-    svg = _COMMENT.sub("", svg[svg.index("<svg"):])
-    prefix = f"f{next(_COUNTER)}-"
-    ids = set(_ID.findall(svg))
-    svg = _ID.sub(lambda m: f'id="{prefix}{m.group(1)}"', svg)
+    return compact(_COMMENT.sub("", svg[svg.index("<svg"):]), f"f{next(_COUNTER)}-")
+
+
+def compact(svg: str, prefix: str) -> str:
+    """matplotlib's SVG made small and safe to paste: ids that something links to renamed to
+    ``prefix`` plus a short counter (unique in the page), all other ids dropped; no metadata,
+    no indentation, no ``<g>`` without attributes, ``href`` for ``xlink:href`` (SVG 2), glyphs
+    placed by x / y, glyph outlines in steps of GLYPH_STEP; path data (each command letter once
+    per run), positions and translations to 0.1 of their unit (0.1 pt, or finer inside a scaled
+    glyph run: invisible on screen); style attributes without spaces. Under half the bytes of
+    matplotlib's output for the same picture."""
+    linked = {a or b for a, b in _LINK.findall(svg)}
+    short = {name: f"{prefix}{np.base_repr(k, 36)}" for k, name in enumerate(sorted(linked))}
+
+    def rename(match: re.Match) -> str:
+        name = match.group(1)
+        return f' id="{short[name]}"' if name in short else ""
 
     def relink(match: re.Match) -> str:
-        name = match.group(2)
-        return f"{match.group(1)}#{prefix}{name}" if name in ids else match.group(0)
+        href, url = match.groups()
+        return f'href="#{short[href]}"' if href else f"url(#{short[url]})"
 
-    svg = re.sub(r'(href="|url\()#([^")]+)', relink, svg)
-    return _PATH_DATA.sub(_compact_path, svg)
+    svg = _METADATA.sub("", svg).replace(' xmlns:xlink="http://www.w3.org/1999/xlink"', "")
+    svg = _BETWEEN_TAGS.sub("><", svg)
+    svg = _ID.sub(rename, svg)
+    svg = _LINK.sub(relink, svg)
+    svg = _GLYPH.sub(_coarse_glyph, svg)
+    svg = _PATH_DATA.sub(lambda m: f'd="{_path_data(m.group(1))}"', svg)
+    svg = _TRANSLATE.sub(lambda m: f"translate({_rounded(m.group(1))})", svg)
+    svg = _POSITION.sub(lambda m: f'{m.group(1)}="{_rounded(m.group(2))}"', svg)
+    svg = _USE_MOVED.sub(_use_at, svg)
+    svg = _STYLE.sub(lambda m: 'style="' + _STYLE_SPACE.sub(r"\1", m.group(1).strip()) + '"', svg)
+    return _without_bare_groups(svg)
 
 
-def _compact_path(match: re.Match) -> str:
-    """Path data with coordinates to 0.1 pt (invisible on screen) and single spaces: about a
-    fifth less SVG for the same picture."""
-    data = _DECIMAL.sub(lambda m: f"{float(m.group(0)):.1f}".rstrip("0").rstrip("."), match.group(1))
-    return 'd="' + " ".join(data.split()) + '"'
+def _coarse_glyph(match: re.Match) -> str:
+    """A glyph outline in steps of GLYPH_STEP font units, its scale grown to match."""
+    data = _INTEGER.sub(lambda m: str(round(int(m.group(0)) / GLYPH_STEP)), match.group(1))
+    return f'd="{data}" transform="scale({GLYPH_STEP / 64:g})"'
+
+
+def _path_data(data: str) -> str:
+    """Path data rounded (``_rounded``), each command letter written once per run of it (the
+    numbers after a command repeat it, those after M / m are line-tos), no space beside a
+    letter: a polyline costs its coordinates and little more."""
+    out, implicit = [], ""
+    for command, numbers in _PATH_COMMAND.findall(_rounded(data)):
+        numbers = " ".join(numbers.split())
+        if command == implicit and numbers:
+            out.append(" " + numbers)
+        else:
+            out.append(command + numbers)
+        implicit = {"M": "L", "m": "l", "Z": "", "z": ""}.get(command, command)
+    return "".join(out)
+
+
+def _without_bare_groups(svg: str) -> str:
+    """The SVG without its ``<g>`` elements that have no attribute (they change nothing; they
+    were matplotlib's id holders), their content kept in place."""
+    parts, bare = _GROUP_TAG.split(svg), []
+    for k in range(1, len(parts), 2):
+        tag = parts[k]
+        if tag == "</g>":
+            if bare.pop():
+                parts[k] = ""
+        else:
+            bare.append(tag == "<g>")
+            if tag == "<g>":
+                parts[k] = ""
+    return "".join(parts)
+
+
+def _use_at(match: re.Match) -> str:
+    """A ``<use>`` moved by a translation alone (a glyph of a text run) placed by x / y instead:
+    the same position (SVG adds x, y after the transform), a third of the bytes."""
+    href, x, y = match.groups()
+    return f'<use {href} x="{x}"' + (f' y="{y}"' if y not in (None, "0") else "") + "/>"
+
+
+def _rounded(text: str) -> str:
+    """Every decimal number in ``text`` to one decimal, without trailing zeros."""
+    return _DECIMAL.sub(lambda m: f"{float(m.group(0)):.1f}".rstrip("0").rstrip("."), text)
 
 
 def discard(fig: Figure) -> None:

@@ -34,6 +34,7 @@ from reports.metadata import run_metadata
 from reports.runs import Run, load_runs, mode_groups
 from reports.scenario import scenario_info
 from reports.summary import summary_table
+import reports.svg
 from reports.svg import changes, decimate, label, new_figure, to_svg
 
 HOSTILE = "<script>alert(1)</script>"
@@ -359,6 +360,43 @@ def test_svg_ids_are_unique_across_figures_and_links_stay_inside_their_figure():
         assert links and links <= own
 
 
+def _numbers(path_data: str) -> np.ndarray:
+    return np.array([float(v) for v in re.findall(r"-?\d+(?:\.\d+)?", path_data)])
+
+
+def test_svg_is_compacted_without_moving_what_is_drawn(monkeypatch):
+    """to_svg keeps every vertex matplotlib draws (to 0.05 pt) and every glyph of the text, in at most
+    60 % of matplotlib's bytes: no metadata, indentation, unused ids or bare groups, one command
+    letter per polyline."""
+    raw = []
+    compact = reports.svg.compact
+    monkeypatch.setattr(reports.svg, "compact", lambda svg, prefix: compact(raw.append(svg) or svg, prefix))
+    rng = np.random.default_rng(1)
+    t = np.linspace(0, 10, 400)
+    y = np.cumsum(rng.normal(0, 1, 400))
+    fig, axes = new_figure(1, 2)
+    axes[0, 0].plot(t, y, color="C3")
+    axes[0, 0].set_title("robot 1: distance to the nearest obstacle (m)")
+    axes[0, 1].plot(t, -y, "--", label="sur")
+    axes[0, 1].legend()
+    svg = to_svg(fig)
+    (original,) = raw
+    assert len(svg) <= 0.6 * len(original)
+
+    def line(text: str) -> str:
+        (data,) = re.findall(r'<path d="([^"]*)"[^>]*stroke: ?#d62728', text)
+        return data
+
+    before, after = _numbers(line(original)), _numbers(line(svg))
+    assert len(before) == len(after) > len(t)  # matplotlib's own simplification aside, every vertex
+    assert np.abs(before - after).max() <= 0.05 + 1e-9
+    assert len(re.findall(r"[A-Za-z]", line(svg))) == 1  # "M" and then only coordinates
+    glyphs = re.compile(r'<use (?:xlink:)?href="#[^"]*"(?: x="[^"]*")?(?: y="[^"]*")?/>|<use (?:xlink:)?href="#[^"]*" '
+                        r'transform="translate\([^)]*\)"/>')
+    assert len(glyphs.findall(svg)) == len(glyphs.findall(original)) > 40
+    assert "<metadata" not in svg and "<g>" not in svg and "xlink" not in svg and "\n" not in svg.strip()
+
+
 # --- metadata --------------------------------------------------------------------------------
 
 def test_metadata_json_is_shown_and_missing_keys_are_tolerated(paper_run, tmp_path):
@@ -432,6 +470,59 @@ def test_a_long_run_with_many_robots_stays_under_5_mb(paper_run, tmp_path):
     path = reports.render(tmp_path)
     assert path.stat().st_size < 5_000_000
     assert "not drawn" not in path.read_text()
+
+
+def _more_robots(frame: pd.DataFrame, copies: int = 1) -> pd.DataFrame:
+    """A paper trajectory with its three robots repeated ``copies`` times, 30 m further up each
+    time (positions, modes, distance, tracking error): a section of 3 (copies + 1) robots."""
+    frame = frame.copy()
+    for c in range(1, copies + 1):
+        for i in range(1, 4):
+            j = 3 * c + i
+            frame[f"robot{j}_x_m"] = frame[f"robot{i}_x_m"]
+            frame[f"robot{j}_y_m"] = frame[f"robot{i}_y_m"] + 30.0 * c
+            frame[f"mode_robot{j}"] = frame[f"mode_robot{i}"]
+            for mode in ("A", "B"):
+                frame[f"w_robot{j}_{mode}"] = frame[f"w_robot{i}_{mode}"]
+            frame[f"distance_{j}"] = frame[f"distance_{i}"] + 0.5 * c
+            frame[f"tracking_error_{j}"] = frame[f"tracking_error_{i}"]
+    return frame
+
+
+def test_many_robots_draw_the_baseline_once_for_two_solvers(paper_run, tmp_path):
+    """With more than PAIRED_MAX_ROBOTS robots, two solvers and logic share one block: logic's
+    robots are drawn once, not once per solver, and the block's figures take at most 75 % of
+    the bytes of the paper's layout (a block per solver) for the same runs. Three robots keep
+    the paper's layout."""
+    rows = load_results(paper_run["out"])
+    static = rows[rows["scenario"] == "nsb_static"]
+    frames = {r["solver"]: pd.read_parquet(paper_run["out"] / "trajectories" / f"{r['run_id']}.parquet")
+              for _, r in static.iterrows()}
+    sur = static[static["solver"] == "sur"].iloc[0].to_dict()
+    three = load_runs(static, paper_run["out"]) + [Run(dict(sur, solver="cia"), "cia", "C2", frames["sur"])]
+    assert [[r.name for r in pair] for pair in reports._comparisons([three[0], three[2]], three[1])] == \
+        [["sur", "logic"], ["cia", "logic"]]
+
+    store = ResultsStore(tmp_path)
+    for _, row in static.iterrows():
+        store.append(row.to_dict(), _more_robots(frames[row["solver"]]))
+    store.append(dict(sur, solver="cia", run_id="many-cia"), _more_robots(frames["sur"]))
+    html = reports.render(tmp_path).read_text()
+    section = parse(html).sections["nsb / nsb_static (closed loop)"]
+    assert section["blocks"] == ["sur, cia vs logic", "Solve time per step, all runs"]
+    assert section["figures"] == ["Robot paths", "Distance to the nearest obstacle", "Tracking error",
+                                  "Active composite task", "Per-step solve time"]
+    assert "not drawn" not in html
+
+    runs = {r.solver: r for r in load_runs(load_results(tmp_path), tmp_path)}
+    info = scenario_info("nsb_static")
+    draws = (lambda rs: nsb_figures.paths_figure(rs, info),
+             lambda rs: nsb_figures.per_robot_figure(rs, info, nsb_figures.DISTANCE),
+             lambda rs: nsb_figures.per_robot_figure(rs, info, nsb_figures.TRACKING),
+             lambda rs: nsb_figures.modes_figure(rs, info))
+    shared = sum(len(draw([runs["sur"], runs["cia"], runs["logic"]])) for draw in draws)
+    paired = sum(len(draw([runs[s], runs["logic"]])) for draw in draws for s in ("sur", "cia"))
+    assert shared <= 0.75 * paired
 
 
 # --- helpers: decimation, step changes, mode groups --------------------------------------------

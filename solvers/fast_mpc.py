@@ -151,17 +151,32 @@ class WarmStartedNlp:
         self._last: NlpResult | None = None
 
     def _create_solvers(self, library) -> None:
-        """The solvers of :data:`STARTS` (one nlpsol per distinct set of options), from ``library``
-        (compiled C) or interpreted. They all evaluate the same NLP functions."""
-        settings, nlp = self.settings, self.nlp
-        made: dict[str, Any] = {}
-        for start in STARTS:  # solves whose options agree share one nlpsol
-            options = solver_options(settings, start)
-            key = repr(options)
-            if key not in made:
-                made[key] = nlp.create_solver(settings.solver, options, library)
-            setattr(self, start, made[key])
-        nlp.solver = self.cold
+        """Use ``library`` (compiled C, or None: interpreted) for the solvers of :data:`STARTS`: the
+        cold one now (it is the code source of jit and where fatrop checks the structure), the
+        others on first use (warm_up, at compile time), so that a compile to C builds no
+        interpreted solver it then throws away. One nlpsol per distinct set of options."""
+        self._library, self._made = library, {}
+        self.cold = self._solver("cold")
+        self.nlp.solver = self.cold
+
+    def _solver(self, start: str):
+        options = solver_options(self.settings, start)
+        key = repr(options)
+        if key not in self._made:
+            self._made[key] = self.nlp.create_solver(self.settings.solver, options, self._library)
+        return self._made[key]
+
+    @property
+    def warm(self):
+        return self._solver("warm")
+
+    @property
+    def race(self):
+        return self._solver("race")
+
+    @property
+    def finish(self):
+        return self._solver("finish")
 
     def jit_sources(self) -> list[tuple[Any, str]]:
         """(solver, file stem) of the solvers whose NLP functions :mod:`solvers.jit` compiles; the

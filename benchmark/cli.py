@@ -1,4 +1,4 @@
-"""The ``miocp-bench`` command line: ``list``, ``run`` and ``report``.
+"""The ``miocp-bench`` command line: ``list``, ``show``, ``run``, ``solve`` and ``report``.
 
 Bad input (an unknown scenario, solver or option) ends with exit code 2 and a one-line message
 on stderr, never a traceback. A run that fails inside a solver is a row with ``status = error``.
@@ -13,6 +13,7 @@ import math
 import os
 import sys
 from collections.abc import Sequence
+from dataclasses import replace
 from pathlib import Path
 
 import pandas as pd
@@ -21,6 +22,7 @@ from pyarrow import ArrowException
 import formulations
 import solvers
 from formulations.problem import ProblemError
+from formulations.registry import ProblemPluginError
 from solvers.base import SolverError
 from solvers.registry import PluginError
 
@@ -29,8 +31,10 @@ from .metadata import invocation, now_iso, record
 from .plan import RunPlan
 from .progress import Progress
 from .runner import MODES, Case, run_case, run_cases
+from .show import describe
 from .storage import CorruptResults, ResultsStore, atomic_write_text, check_folder, load_results, normalise
-from .suite import SuiteError, builtin_suite, builtin_suites, check_scenarios, check_solver_spec, load_suite, scenarios_of_problems
+from .suite import (SuiteError, builtin_suite, builtin_suites, check_solver_spec, load_suite, scenario_entries,
+                    scenario_entry, scenarios_of_problems)
 from .tables import markdown_table
 
 PROG = "miocp-bench"
@@ -49,11 +53,15 @@ def _parser() -> argparse.ArgumentParser:
     parser = _Parser(prog=PROG, description="Benchmark mixed-integer optimal control methods on one problem definition.")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
     sub.add_parser("list", help="list problems, scenarios, solvers and suites")
+    show = sub.add_parser("show", help="what a scenario or solver is: options, structure, capabilities")
+    show.add_argument("name", help="a scenario (NAME or NAME[key=value,...], module:function) or a solver")
     run = sub.add_parser("run", help="run a benchmark suite (default: the paper's) and write results and the report")
     run.add_argument("--suite", help=f"built-in suite: {', '.join(builtin_suites())} (default: paper)")
     run.add_argument("--config", metavar="FILE.toml", help="a suite file of your own (see benchmark/suites/*.toml)")
-    run.add_argument("--problem", action="append", help="every scenario of this problem (repeatable)")
-    run.add_argument("--scenario", action="append", help="scenario name (repeatable; default: the suite's)")
+    run.add_argument("--problem", action="append", help="every scenario of this problem, NAME or NAME[key=value,...] "
+                     "(repeatable)")
+    run.add_argument("--scenario", action="append", help="NAME, NAME[key=value,...] or module:function[key=value,...] "
+                     "(repeatable; default: the suite's)")
     run.add_argument("--solver", action="append", help="NAME or NAME[key=value,...] (repeatable; default: the suite's)")
     run.add_argument("--mode", choices=MODES, help="closed loop (MPC) or one open-loop solve (default: the suite's)")
     run.add_argument("--repetitions", type=int, help="runs per case, seeds 0..n-1 (default: the suite's, else 1)")
@@ -63,11 +71,11 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--resume", metavar="DIR", help="continue the run stored in DIR: skip the runs already there")
     run.add_argument("--out", help="results folder (default: results, or the --resume folder)")
     run.add_argument("--json", action="store_true", help="print one JSON object per row on stdout instead of the table")
-    run.add_argument("--quiet", action="store_true", help="no progress bar or per-run lines (errors still shown)")
+    run.add_argument("--quiet", action="store_true", help="print nothing but usage errors and the count of failed runs")
     run.add_argument("--no-report", action="store_true", help="do not write report.html")
     solve = sub.add_parser("solve", help="solve one OCP open loop and print its results row")
-    solve.add_argument("--problem", required=True, help="problem name (see list)")
-    solve.add_argument("--scenario", help="scenario of the problem (default: its first)")
+    solve.add_argument("--problem", help="problem family (see list); its first scenario unless --scenario")
+    solve.add_argument("--scenario", help="NAME, NAME[key=value,...] or module:function[key=value,...]")
     solve.add_argument("--solver", required=True, help="NAME or NAME[key=value,...]")
     solve.add_argument("--N", type=int, dest="n_intervals", help="number of intervals")
     solve.add_argument("--integrator", choices=("euler", "rk4"), help="discretisation of the problem")
@@ -81,9 +89,19 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def _cmd_list() -> int:
-    print("scenarios (problem: scenario):")
-    for name, spec in sorted(formulations.scenarios().items()):
-        print(f"  {spec.problem}: {name:14s} {spec.summary}")
+    scenarios, broken = formulations.registry.load_all()
+    templates = formulations.registry.templates()
+    rows = [(name, spec.problem, spec.summary + ("" if spec.source == formulations.registry.BUILTIN_SOURCE
+                                                 else f" [from {spec.source}]")) for name, spec in scenarios.items()]
+    rows += [(name, spec.problem, f"template: any {', '.join(formulations.registry.placeholders(name))}")
+             for name, spec in templates.items()]
+    width = max((len(r[0]) for r in rows), default=10)
+    family = max((len(r[1]) for r in rows), default=7)
+    print("scenarios (name, problem, summary):")
+    for name, problem, summary in rows:
+        print(f"  {name:{width}s}  {problem:{family}s}  {summary}")
+    for name, message in sorted(broken.items()):
+        print(f"  {name:{width}s}  [failed to load] {message}")
     print("solvers:")
     loaded, errors = solvers.load_all()
     for name, cls in sorted(loaded.items()):
@@ -95,6 +113,15 @@ def _cmd_list() -> int:
     print("suites (run --suite NAME):")
     for name in builtin_suites():
         print(f"  {name:14s} {builtin_suite(name).description}")
+    print(f"details: {PROG} show NAME")
+    return 0
+
+
+def _cmd_show(args: argparse.Namespace) -> int:
+    try:
+        print(describe(args.name))
+    except ProblemError as exc:
+        raise UsageError(str(exc)) from None
     return 0
 
 
@@ -111,6 +138,8 @@ def _json_row(row: dict) -> str:
     return json.dumps({k: _json_value(v) for k, v in full.items()})
 
 
+SELECTION_SUITE = "selection"
+"""The suite name (and log file stem) of a run chosen by --scenario / --problem / --solver alone."""
 SELECTION = ("suite", "config", "problem", "scenario", "solver", "mode", "repetitions")
 """Arguments that choose cases; ``--resume DIR`` without any of them re-reads DIR's plan."""
 
@@ -124,6 +153,8 @@ def _plan(args: argparse.Namespace) -> RunPlan:
     directory = Path(args.resume or args.out or "results")
     if args.resume and not directory.is_dir():
         raise UsageError(f"--resume: no results folder {directory}")
+    if directory.exists() and not directory.is_dir():
+        raise UsageError(f"{'--resume' if args.resume else '--out'}: {directory} is a file, not a results folder")
     for name, value in (("--jobs", args.jobs), ("--repetitions", args.repetitions)):
         if value is not None and value < 1:
             raise UsageError(f"{name}: must be >= 1, got {value}")
@@ -138,11 +169,13 @@ def _plan(args: argparse.Namespace) -> RunPlan:
         if args.suite and args.config:
             raise UsageError("--suite and --config both choose the suite; give one")
         suite = load_suite(args.config) if args.config else builtin_suite(args.suite or "paper")
-        scenarios = [*(args.scenario or []), *scenarios_of_problems(args.problem or [], "--problem")]
-        check_scenarios(args.scenario or [], "--scenario")
+        scenarios = [*scenario_entries(args.scenario or [], "--scenario"),
+                     *scenarios_of_problems(args.problem or [], "--problem")]
         for spec in args.solver or []:
             check_solver_spec(spec, "--solver")
         suite = suite.select(scenarios, args.solver or (), args.mode, args.repetitions, args.timeout)
+        if not (args.suite or args.config) and (scenarios or args.solver):
+            suite = replace(suite, name=SELECTION_SUITE, description="a selection on the command line")
         return RunPlan.of_suite(suite, directory, bool(args.resume), argv)
     except (ProblemError, SolverError, SuiteError) as exc:
         raise UsageError(str(exc)) from None
@@ -211,13 +244,14 @@ def _execute(args: argparse.Namespace, plan: RunPlan, executor, store: ResultsSt
             print(_json_row(result.row), flush=True)
 
     try:
-        rows = run_cases(todo, store, on_result=on_result, executor=executor, timeout_s=plan.suite.timeout_s)
+        rows = run_cases(todo, store, on_result=on_result, executor=executor, timeout_s=plan.suite.timeout_s,
+                         on_notice=progress.note)
     finally:
         progress.close()
         current["finished_at"] = now_iso()
         record(plan.directory, current)
     atomic_write_text(plan.directory / "results.md", markdown_table(store.rows) + "\n")
-    if not args.json:
+    if not (args.json or args.quiet):
         print(markdown_table(normalise(rows) if len(rows) else store.rows))
     if not args.no_report:
         from reports import render
@@ -238,24 +272,36 @@ SOLVE_COLUMNS = ["problem", "scenario", "solver", "options", "status", "cost", "
                  "max_violation", "eta", "solve_s", "compile_s", "error"]
 
 
+def _solve_scenario(args: argparse.Namespace) -> tuple[str, dict]:
+    """The scenario ``solve`` runs: ``--scenario`` (checked to belong to ``--problem`` if both are
+    given), else the first scenario of the ``--problem`` family; options from the spec, --N and
+    --integrator."""
+    if not args.problem and not args.scenario:
+        raise UsageError("solve: give --problem or --scenario")
+    family = []
+    if args.problem:
+        family = [name for name, _ in scenarios_of_problems([args.problem], "--problem")]
+    if args.scenario:
+        name, options = scenario_entries([args.scenario], "--scenario")[0]
+        if family and name not in family:
+            raise UsageError(f"unknown scenario {name!r} of problem {args.problem!r} (known: {', '.join(family)})")
+    else:
+        name, options = scenarios_of_problems([args.problem], "--problem")[0]
+    extra = {k: v for k, v in (("n_intervals", args.n_intervals), ("integrator", args.integrator)) if v is not None}
+    return scenario_entry(name, {**options, **extra}, "--N/--integrator" if extra else "--scenario")
+
+
 def _cmd_solve(args: argparse.Namespace) -> int:
-    scenarios = [s for s in formulations.scenarios().values() if s.problem == args.problem]
-    if not scenarios:
-        known = sorted({s.problem for s in formulations.scenarios().values()})
-        raise UsageError(f"unknown problem {args.problem!r} (known: {', '.join(known)})")
-    scenario = args.scenario or scenarios[0].name
-    if scenario not in {s.name for s in scenarios}:
-        raise UsageError(f"unknown scenario {scenario!r} of problem {args.problem!r} (known: {', '.join(s.name for s in scenarios)})")
-    overrides = {k: v for k, v in (("n_intervals", args.n_intervals), ("integrator", args.integrator)) if v is not None}
     try:
-        problem = formulations.build(scenario, **overrides)
+        scenario, scenario_options = _solve_scenario(args)
         name, options = solvers.parse_spec(args.solver)
-        solvers.create(name, **options)
-    except PluginError:
-        pass  # run_case below gives its error row
-    except (ProblemError, SolverError) as exc:
+        check_solver_spec(args.solver, "--solver")
+        problem = formulations.get(scenario).build(scenario_options)
+    except ProblemPluginError:
+        problem = None  # a broken problem plugin: run_case below gives its error row
+    except (ProblemError, SolverError, SuiteError) as exc:
         raise UsageError(str(exc)) from None
-    row, _ = run_case(Case(scenario, name, options, "open_loop"), problem)
+    row, _ = run_case(Case(scenario, name, options, "open_loop", 0, scenario_options), problem)
     if args.json:
         print(_json_row(row))
     else:
@@ -289,6 +335,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         args.argv = argv
         if args.command == "list":
             return _cmd_list()
+        if args.command == "show":
+            return _cmd_show(args)
         if args.command == "run":
             return _cmd_run(args)
         if args.command == "solve":

@@ -22,15 +22,21 @@ import sys
 import tempfile
 import threading
 import time
-from collections.abc import Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import FIRST_COMPLETED, Future, ThreadPoolExecutor, wait
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import pandas as pd
 
+from solvers.base import NOTICE_ENV
+
 from .runner import Case, base_row
 
+NOTICES_FILE = "notices.txt"
+NOTICE_POLL_S = 0.25
+"""How often a waiting executor looks for a worker's new notices (the wait ends as soon as the
+worker does)."""
 OUTPUT_TAIL_LINES = 12
 """Non-empty lines of a dead worker's output quoted (joined by `` | ``) in its ``error``; the
 whole output goes to the suite's log."""
@@ -47,10 +53,12 @@ class RunResult:
     wall_s: float
 
 
-def _worker_env() -> dict[str, str]:
-    """The parent's import path for the worker (test plugins, ``module:Class`` solvers), and one
-    BLAS/OpenMP thread per run so that ``--jobs N`` means N busy cores, not N x threads."""
+def _worker_env(folder: Path) -> dict[str, str]:
+    """The parent's import path for the worker (test plugins, ``module:Class`` solvers), one
+    BLAS/OpenMP thread per run so that ``--jobs N`` means N busy cores, not N x threads, and the
+    file the worker's notices go to (:func:`solvers.base.notify`)."""
     env = dict(os.environ)
+    env[NOTICE_ENV] = str(folder / NOTICES_FILE)
     env["PYTHONPATH"] = os.pathsep.join(p for p in sys.path if p)
     env["MIOCP_BENCH_PARENT_PID"] = str(os.getpid())  # the worker exits if this process is already gone
     for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS"):
@@ -141,26 +149,64 @@ def _run_folder() -> Path:
     return Path(tempfile.mkdtemp(prefix=f"{RUN_FOLDER_PREFIX}{os.getpid()}-"))
 
 
-def execute_isolated(case: Case, timeout_s: float | None = None) -> RunResult:
-    """Run one case in a fresh worker process; always returns a row (ok, timeout or error)."""
+Notice = Callable[[Case, str], None]
+"""Called with a run's case and each notice its worker gives while it runs (e.g. a C compile)."""
+
+
+class _Notices:
+    """The notices a worker appends to its file, handed on as they arrive."""
+
+    def __init__(self, path: Path, case: Case, on_notice: Notice | None):
+        self.path, self.case, self.on_notice = path, case, on_notice
+        self.seen: list[str] = []
+
+    def poll(self) -> None:
+        try:
+            lines = self.path.read_text(encoding="utf-8", errors="replace").splitlines()
+        except OSError:
+            return
+        for line in lines[len(self.seen):]:
+            self.seen.append(line)
+            if self.on_notice is not None:
+                self.on_notice(self.case, line)
+
+
+def _wait(proc: subprocess.Popen, timeout_s: float | None, notices: _Notices) -> bool:
+    """Wait for the worker (handing on its notices); True if it was killed at ``timeout_s``."""
+    deadline = None if timeout_s is None else time.monotonic() + timeout_s
+    while True:
+        left = None if deadline is None else deadline - time.monotonic()
+        try:
+            proc.wait(timeout=NOTICE_POLL_S if left is None else max(0.0, min(NOTICE_POLL_S, left)))
+            notices.poll()
+            return False
+        except subprocess.TimeoutExpired:
+            notices.poll()
+            if left is not None and left <= NOTICE_POLL_S:
+                _kill_group(proc)
+                return True
+
+
+def execute_isolated(case: Case, timeout_s: float | None = None, on_notice: Notice | None = None) -> RunResult:
+    """Run one case in a fresh worker process; always returns a row (ok, timeout or error). The
+    worker's notices go to ``on_notice`` while it runs, and into the run's output."""
     folder = _run_folder()
     start = time.perf_counter()
     try:
         (folder / "case.json").write_text(json.dumps(asdict(case)), encoding="utf-8")
+        notices = _Notices(folder / NOTICES_FILE, case, on_notice)
         with open(folder / "output.log", "w+b") as out:
             proc = subprocess.Popen([sys.executable, "-m", "benchmark.worker", str(folder)], stdin=subprocess.DEVNULL,
-                                    stdout=out, stderr=subprocess.STDOUT, env=_worker_env(), start_new_session=True)
+                                    stdout=out, stderr=subprocess.STDOUT, env=_worker_env(folder),
+                                    start_new_session=True)
             LIVE.add(proc)
             try:
-                proc.wait(timeout=timeout_s)
-                timed_out = False
-            except subprocess.TimeoutExpired:
-                _kill_group(proc)
-                timed_out = True
+                timed_out = _wait(proc, timeout_s, notices)
             finally:
                 LIVE.discard(proc)
             out.seek(0)
             output = out.read().decode("utf-8", errors="replace")
+        output = "".join(f"notice: {line}\n" for line in notices.seen) + output
         return _result(case, folder, proc.returncode, timed_out, timeout_s, output, time.perf_counter() - start)
     finally:
         shutil.rmtree(folder, ignore_errors=True)
@@ -202,7 +248,8 @@ class InProcessExecutor:
     def __exit__(self, *exc) -> None:
         return None
 
-    def run(self, cases: Iterable[Case], timeout_s: float | None = None) -> Iterator[RunResult]:
+    def run(self, cases: Iterable[Case], timeout_s: float | None = None,
+            on_notice: Notice | None = None) -> Iterator[RunResult]:
         from .runner import run_case
 
         for case in cases:
@@ -226,14 +273,15 @@ class LocalExecutor:
     def __exit__(self, *exc) -> None:
         LIVE.kill_all()
 
-    def run(self, cases: Iterable[Case], timeout_s: float | None = None) -> Iterator[RunResult]:
+    def run(self, cases: Iterable[Case], timeout_s: float | None = None,
+            on_notice: Notice | None = None) -> Iterator[RunResult]:
         pending = list(cases)
         with ThreadPoolExecutor(max_workers=self.jobs, thread_name_prefix="miocp-run") as pool:
             running: set[Future] = set()
             try:
                 while pending or running:
                     while pending and len(running) < self.jobs:
-                        running.add(pool.submit(execute_isolated, pending.pop(0), timeout_s))
+                        running.add(pool.submit(execute_isolated, pending.pop(0), timeout_s, on_notice))
                     done, running = wait(running, return_when=FIRST_COMPLETED)
                     for future in done:
                         yield future.result()
@@ -293,7 +341,9 @@ class DaskExecutor:
             raise SchedulerError(f"--scheduler {self.address}: cannot start or reach the Dask cluster: "
                                  f"{type(exc).__name__}: {exc}") from None
 
-    def run(self, cases: Iterable[Case], timeout_s: float | None = None) -> Iterator[RunResult]:
+    def run(self, cases: Iterable[Case], timeout_s: float | None = None,
+            on_notice: Notice | None = None) -> Iterator[RunResult]:
+        """``on_notice`` is not called: notices of runs on the cluster reach only their output (the log)."""
         from distributed import as_completed
 
         if self.client is None:  # used without ``with``: own the connection for this call

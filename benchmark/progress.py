@@ -31,7 +31,7 @@ class Progress:
         self.done += 1
         self.failed += row.get("status") in FAILED
         options = row.get("options") if row.get("options") not in ("", "{}") else ""
-        line = (f"[{self.done}/{self.total}] {row['scenario']} {row['solver']} {options} seed {row.get('seed', 0)}: "
+        line = (f"[{self.done}/{self.total}] {result.case.scenario_label} {row['solver']} {options} seed {row.get('seed', 0)}: "
                 f"{row.get('status')} in {result.wall_s:.1f} s ({self.failed} failed so far, "
                 f"ETA {self.eta_s():.0f} s)").replace("  ", " ")
         if self.log is not None:
@@ -44,6 +44,18 @@ class Progress:
         else:
             self.bar.set_postfix(failed=self.failed, refresh=False)
             self.bar.update(1)
+            self.bar.write(line, file=sys.stderr)
+
+    def note(self, case, message: str) -> None:
+        """A running worker's notice (e.g. that it compiles C, and for how long): shown at once."""
+        line = f"  {case.scenario_label} {case.solver}: {message}"
+        if self.log is not None:
+            self.log.info("%s", line.strip())
+        if self.quiet:
+            return
+        if self.bar.disable:
+            print(line, file=sys.stderr, flush=True)
+        else:
             self.bar.write(line, file=sys.stderr)
 
     def close(self) -> None:

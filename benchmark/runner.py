@@ -9,18 +9,23 @@ from __future__ import annotations
 
 import hashlib
 import json
+import random
+import re
 import time
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from datetime import datetime, timezone
 from importlib.metadata import PackageNotFoundError, version
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
+import numpy as np
 import pandas as pd
 
 import formulations
 import solvers
 from formulations.problem import Problem, ProblemError
+from formulations.registry import ProblemPluginError
+from formulations.spec import options_json, spec_label
 from solvers.registry import PluginError
 
 from .metrics import metrics
@@ -41,23 +46,63 @@ def package_version() -> str:
         return "unknown"
 
 
+_FILE_SAFE = re.compile(r"[^A-Za-z0-9_.\-]")
+
+
+def _digest(options: dict) -> str:
+    return hashlib.sha1(json.dumps(options, sort_keys=True, default=str).encode()).hexdigest()[:8]
+
+
+def _file_name_part(name: str) -> str:
+    """``name`` with what a file name must not hold replaced (``:`` by ``.``, anything else
+    outside ``[A-Za-z0-9_.-]`` by ``_``, plus a digest of the original so two names stay two)."""
+    safe = _FILE_SAFE.sub("_", name.replace(":", "."))
+    return safe if safe == name.replace(":", ".") else f"{safe}.{_digest({'name': name})[:6]}"
+
+
 @dataclass(frozen=True)
 class Case:
-    """One run: a scenario, a solver with its options, open or closed loop, a seed."""
+    """One run: a scenario with its options, a solver with its options, open or closed loop, a seed."""
 
     scenario: str
     solver: str
     options: dict = field(default_factory=dict, hash=False)
     mode: str = "closed_loop"
     seed: int = 0
+    scenario_options: dict = field(default_factory=dict, hash=False)
 
     @property
     def run_id(self) -> str:
-        digest = hashlib.sha1(json.dumps(self.options, sort_keys=True, default=str).encode()).hexdigest()[:8]
-        return f"{self.scenario}-{self.solver.replace(':', '.')}-{digest}-{self.mode}-s{self.seed}"
+        """The case's identity (and its trajectory's file name): every field of the case."""
+        scenario = _file_name_part(self.scenario)
+        if self.scenario_options:
+            scenario += f"-{_digest(self.scenario_options)}"
+        return f"{scenario}-{_file_name_part(self.solver)}-{_digest(self.options)}-{self.mode}-s{self.seed}"
+
+    @property
+    def scenario_label(self) -> str:
+        """``scenario[k=v,...]`` (keys sorted), plain ``scenario`` without options."""
+        return spec_label(self.scenario, self.scenario_options)
 
 
-def expand(scenarios: Sequence[str], solver_specs: Sequence[str], mode: str = "closed_loop",
+ScenarioEntry = str | tuple[str, Mapping[str, Any]]
+"""A scenario as a name, or a name with its options (already checked)."""
+
+
+def _scenario_entry(entry: ScenarioEntry) -> tuple[str, dict[str, Any]]:
+    return (entry, {}) if isinstance(entry, str) else (entry[0], dict(entry[1]))
+
+
+def _expansion_problem(name: str, options: dict[str, Any]) -> Problem | None:
+    """The problem solvers expand their options on (``fixed``: one run per mode); None for a
+    broken plugin (its runs become error rows). A ProblemError is the user's: raised."""
+    try:
+        return formulations.get(name).build(options, seed=0)
+    except ProblemPluginError:
+        return None
+
+
+def expand(scenarios: Sequence[ScenarioEntry], solver_specs: Sequence[str], mode: str = "closed_loop",
            seeds: Iterable[int] = (0,)) -> list[Case]:
     """All cases of a matrix; unknown scenario or solver names raise (ProblemError / SolverError)."""
     if mode not in MODES:
@@ -70,12 +115,15 @@ def expand(scenarios: Sequence[str], solver_specs: Sequence[str], mode: str = "c
         except PluginError:  # registered but broken: run_case makes it an error row
             cls = None
         parsed.append((name, options, cls))
+    seeds = list(seeds)
     cases = []
-    for scenario in dict.fromkeys(scenarios):
-        problem = formulations.build(scenario)
+    for entry in scenarios:
+        scenario, scenario_options = _scenario_entry(entry)
+        problem = _expansion_problem(scenario, scenario_options)
         for name, options, cls in parsed:
-            variants = [dict(options)] if cls is None else cls.expand_options(problem, options)
-            cases += [Case(scenario, name, dict(v), mode, seed) for v in variants for seed in seeds]
+            variants = [dict(options)] if cls is None or problem is None else cls.expand_options(problem, options)
+            cases += [Case(scenario, name, dict(v), mode, seed, dict(scenario_options))
+                      for v in variants for seed in seeds]
     unique = {c.run_id: c for c in cases}  # a case asked for twice runs once
     return list(unique.values())
 
@@ -90,19 +138,34 @@ def suite_cases(suite: Suite) -> list[Case]:
 
 
 def build_problem(case: Case) -> Problem:
-    """The case's problem; a seeded scenario (a generated one) is built with the case's seed."""
-    if formulations.is_seeded(case.scenario):
-        return formulations.build(case.scenario, seed=case.seed)
-    return formulations.build(case.scenario)
+    """The case's problem with its options; a seeded scenario (a generated one) is built with the
+    case's seed unless its options give one."""
+    return formulations.get(case.scenario).build(case.scenario_options, seed=case.seed)
+
+
+def _family(scenario: str) -> str:
+    try:
+        return formulations.get(scenario).problem
+    except ProblemError:
+        return ""
 
 
 def base_row(case: Case) -> dict:
     """The identifying columns of a case's row, before (or without) any result."""
-    spec = formulations.scenarios().get(case.scenario)
-    return {"problem": spec.problem if spec else "", "scenario": case.scenario, "solver": case.solver,
+    return {"problem": _family(case.scenario), "scenario": case.scenario,
+            "scenario_options": options_json(case.scenario_options), "solver": case.solver,
             "options": json.dumps(case.options, sort_keys=True), "mode": case.mode, "seed": case.seed,
             "version": package_version(), "started_at": datetime.now(timezone.utc).isoformat(timespec="seconds"),
             "run_id": case.run_id, "error": ""}
+
+
+def seed_everything(solver: solvers.Solver, seed: int) -> None:
+    """The run's seed for the solver: ``solver.seed`` (read it in ``compile``), and Python's and
+    NumPy's global generators, so that a randomized plugin gives one reproducible row per
+    repetition even if it draws from them."""
+    solver.seed = int(seed)
+    random.seed(seed)
+    np.random.seed(seed % 2**32)
 
 
 def run_case(case: Case, problem: Problem | None = None) -> tuple[dict, pd.DataFrame | None]:
@@ -120,6 +183,7 @@ def run_case(case: Case, problem: Problem | None = None) -> tuple[dict, pd.DataF
         if not getattr(solver.capabilities, case.mode):
             raise solvers.SolverError(f"{case.solver} does not run {case.mode.replace('_', ' ')} (its capabilities)")
         row["options"] = solver.options_json()
+        seed_everything(solver, case.seed)
         start = time.perf_counter()
         compiled = solver.compile(problem)
         compile_s = row["compile_s"] = time.perf_counter() - start
@@ -142,13 +206,14 @@ def run_case(case: Case, problem: Problem | None = None) -> tuple[dict, pd.DataF
 
 def run_cases(cases: Sequence[Case], store: ResultsStore | None = None,
               on_result: Callable[[RunResult], None] | None = None, executor=None,
-              timeout_s: float | None = None) -> pd.DataFrame:
+              timeout_s: float | None = None, on_notice: Callable[[Case, str], None] | None = None) -> pd.DataFrame:
     """Run cases, each in its own worker process (``executor``: serial by default), storing every
-    row in ``store`` as soon as its run finishes; returns this call's rows in completion order."""
+    row in ``store`` as soon as its run finishes; returns this call's rows in completion order.
+    ``on_notice(case, line)`` gets what a running worker announces (e.g. a compile to C)."""
     from .executor import LocalExecutor
 
     rows = []
-    for result in (executor or LocalExecutor(1)).run(cases, timeout_s):
+    for result in (executor or LocalExecutor(1)).run(cases, timeout_s, on_notice=on_notice):
         if store is not None:
             store.append(result.row, result.trajectory)
         if on_result is not None:

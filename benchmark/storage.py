@@ -18,8 +18,8 @@ from pathlib import Path
 import pandas as pd
 
 RESULT_COLUMNS = [
-    "problem", "scenario", "solver", "options", "mode", "status", "cost", "relaxed_cost", "gap",
-    "switches", "switches_per_agent", "max_violation", "integral_violation", "min_distance", "eta",
+    "problem", "scenario", "scenario_options", "solver", "options", "mode", "status", "cost", "relaxed_cost", "gap",
+    "switches", "switches_per_agent", "max_violation", "worst_constraint", "integral_violation", "min_distance", "eta",
     "mean_step_ms", "max_step_ms", "solve_s", "compile_s", "n_steps", "seed", "version", "started_at", "error",
 ]
 """The results contract: these names are public API (design.md); readers rely on them."""
@@ -61,7 +61,8 @@ def normalise(rows: pd.DataFrame) -> pd.DataFrame:
     """Rows with every contract column present, in contract order (missing values NaN)."""
     out = rows.reindex(columns=RESULT_COLUMNS + EXTRA_COLUMNS + [c for c in rows.columns
                                                                  if c not in RESULT_COLUMNS + EXTRA_COLUMNS])
-    for col in ("options", "switches_per_agent", "error", "version", "started_at", "status", "run_id"):
+    for col in ("options", "scenario_options", "switches_per_agent", "worst_constraint", "error", "version",
+                "started_at", "status", "run_id"):
         out[col] = out[col].astype(object).where(out[col].notna(), "")
     return out
 

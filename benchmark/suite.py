@@ -8,8 +8,8 @@ A suite file (the built-in ones are ``benchmark/suites/<name>.toml``; users pass
     timeout_s = 600            # optional: wall-clock limit per run
 
     [[matrix]]                 # one or more blocks; the suite is their union
-    scenarios = ["nsb_static"] # scenario names, and/or
-    problems = ["egerstedt"]   # every registered scenario of these problems
+    scenarios = ["nsb_static", "egerstedt[n_intervals=20]", { name = "mypkg.problems:build", options = { horizon_s = 4 } }]
+    problems = ["egerstedt"]   # and/or every registered scenario of these problems
     solvers = ["sur", "cia[max_switches=2]", { name = "bnb", options = { time_limit_s = 30 } }]
     mode = "closed_loop"       # or "open_loop"
 
@@ -29,6 +29,9 @@ from typing import Any
 
 import formulations
 import solvers
+from formulations.problem import ProblemError
+from formulations.registry import ProblemPluginError
+from formulations.spec import spec_label
 
 MODES = ("closed_loop", "open_loop")
 _SUITE_KEYS = {"description", "repetitions", "timeout_s", "matrix"}
@@ -39,13 +42,23 @@ class SuiteError(ValueError):
     """A malformed suite (file or command-line selection); the message names the field."""
 
 
+ScenarioEntry = tuple[str, dict[str, Any]]
+"""A scenario name (registered, a template's instance, or ``module:function``) with its options,
+checked against its builder and converted to the parameter types."""
+
+
 @dataclass(frozen=True)
 class Matrix:
     """One block of a suite: every scenario x every solver spec, in one mode."""
 
-    scenarios: tuple[str, ...]
+    scenarios: tuple[ScenarioEntry, ...]
     solvers: tuple[str, ...]
     mode: str = "closed_loop"
+
+    @property
+    def scenario_names(self) -> tuple[str, ...]:
+        """The scenarios' names, in order (without their options)."""
+        return tuple(name for name, _ in self.scenarios)
 
 
 @dataclass(frozen=True)
@@ -59,7 +72,7 @@ class Suite:
     timeout_s: float | None = None
     source: str = field(default="", compare=False)
 
-    def select(self, scenarios: Sequence[str] = (), solver_specs: Sequence[str] = (), mode: str | None = None,
+    def select(self, scenarios: Sequence[ScenarioEntry] = (), solver_specs: Sequence[str] = (), mode: str | None = None,
                repetitions: int | None = None, timeout_s: float | None = None) -> Suite:
         """The suite with command-line selections applied to every matrix (empty = keep the suite's)."""
         matrices = tuple(Matrix(tuple(scenarios) or m.scenarios, tuple(solver_specs) or m.solvers, mode or m.mode)
@@ -98,25 +111,92 @@ def _strings(value: Any, where: str) -> tuple[str, ...]:
     return tuple(value)
 
 
-def scenarios_of_problems(problems: Iterable[str], where: str = "problems") -> tuple[str, ...]:
-    """Every registered scenario of each named problem, in registry order."""
+def scenario_entry(name: str, options: Mapping[str, Any], where: str) -> ScenarioEntry:
+    """A scenario name with its options, checked: an unknown name or option, or a value of the
+    wrong type, is a SuiteError naming it. A registered plugin that is broken passes (its runs
+    become error rows); so do its options, unchecked."""
+    try:
+        scenario = formulations.get(name)
+    except ProblemPluginError:
+        return name, dict(options)
+    except ProblemError as exc:
+        raise SuiteError(f"{where}: {exc}") from None
+    try:
+        return name, scenario.check_options(options)
+    except ProblemError as exc:
+        raise SuiteError(f"{where}: {exc}") from None
+
+
+def parse_scenario(spec: str, where: str) -> ScenarioEntry:
+    """``NAME`` or ``NAME[key=value,...]`` as a checked scenario entry."""
+    try:
+        name, options = formulations.registry.parse(spec)
+    except ProblemError as exc:
+        raise SuiteError(f"{where}: {exc}") from None
+    return scenario_entry(name, options, where)
+
+
+def scenario_entries(specs: Iterable[str], where: str) -> tuple[ScenarioEntry, ...]:
+    """Scenario specs (``--scenario``) as checked entries."""
+    return tuple(parse_scenario(spec, where) for spec in specs)
+
+
+def scenarios_of_problems(problems: Iterable[str], where: str = "problems") -> tuple[ScenarioEntry, ...]:
+    """Every registered scenario of each named problem family, in registry order; options given
+    with a family (``fuller[n_intervals=50]``) apply to each of its scenarios. A ``module:function``
+    is its own family of one."""
     registry = formulations.scenarios()
-    out: list[str] = []
-    for problem in problems:
-        found = [name for name, spec in registry.items() if spec.problem == problem]
+    out: list[ScenarioEntry] = []
+    for spec in problems:
+        try:
+            family, options = formulations.registry.parse(spec)
+        except ProblemError as exc:
+            raise SuiteError(f"{where}: {exc}") from None
+        found = [name for name, s in registry.items() if s.problem == family] or ([family] if ":" in family else [])
         if not found:
             known = ", ".join(sorted({s.problem for s in registry.values()}))
-            raise SuiteError(f"{where}: unknown problem {problem!r} (known: {known})")
-        out += found
-    return tuple(dict.fromkeys(out))
+            raise SuiteError(f"{where}: unknown problem {family!r} (known: {known})")
+        out += [scenario_entry(name, options, where) for name in found]
+    return unique_entries(out)
 
 
-def check_scenarios(names: Iterable[str], where: str) -> None:
-    """Every name is a registered (or generated) scenario; else a SuiteError naming it."""
-    for name in names:
-        if not formulations.is_known(name):
-            known = formulations.scenarios()
-            raise SuiteError(f"{where}: unknown scenario {name!r} (known: {', '.join(sorted(known))})")
+def unique_entries(entries: Iterable[ScenarioEntry]) -> tuple[ScenarioEntry, ...]:
+    """Entries in order, each (name, options) once."""
+    seen: dict[str, ScenarioEntry] = {}
+    for name, options in entries:
+        seen.setdefault(spec_label(name, options), (name, options))
+    return tuple(seen.values())
+
+
+def _scenario(entry: Any, where: str) -> ScenarioEntry:
+    """A TOML ``scenarios`` entry: ``"NAME[k=v,...]"`` or ``{ name = ..., options = {...} }``."""
+    if isinstance(entry, str) and entry.strip():
+        return parse_scenario(entry, where)
+    if isinstance(entry, dict):
+        name, options = _table_entry(entry, where)
+        return scenario_entry(name, options, where)
+    raise SuiteError(f"{where}: must be 'NAME[k=v,...]' or {{ name = ..., options = {{...}} }}, got {entry!r}")
+
+
+def _table_entry(entry: dict, where: str) -> tuple[str, dict[str, Any]]:
+    """``{ name = ..., options = {...} }`` of a scenario or solver; option values are strings,
+    numbers, booleans, or arrays of them."""
+    unknown = sorted(set(entry) - {"name", "options"})
+    if unknown:
+        raise SuiteError(f"{where}: unknown key {unknown[0]!r} (known: name, options)")
+    name, options = entry.get("name"), entry.get("options", {})
+    if not isinstance(name, str) or not name.strip():
+        raise SuiteError(f"{where}.name: must be a non-empty string, got {name!r}")
+    if not isinstance(options, dict) or not all(_plain_value(v) for v in options.values()):
+        raise SuiteError(f"{where}.options: must be a table of strings, numbers, booleans or arrays of them, "
+                         f"got {options!r}")
+    return name, options
+
+
+def _plain_value(value: Any, depth: int = 0) -> bool:
+    if isinstance(value, list):
+        return depth < 8 and all(_plain_value(v, depth + 1) for v in value)
+    return isinstance(value, str | int | float | bool)
 
 
 def solver_spec(name: str, options: Mapping[str, Any]) -> str:
@@ -134,14 +214,9 @@ def _solver_entry(entry: Any, where: str) -> str:
     if isinstance(entry, str):
         spec = entry
     elif isinstance(entry, dict):
-        unknown = sorted(set(entry) - {"name", "options"})
-        if unknown:
-            raise SuiteError(f"{where}: unknown key {unknown[0]!r} (known: name, options)")
-        name, options = entry.get("name"), entry.get("options", {})
-        if not isinstance(name, str) or not name.strip():
-            raise SuiteError(f"{where}.name: must be a non-empty string, got {name!r}")
-        if not isinstance(options, dict) or not all(isinstance(v, str | int | float | bool) for v in options.values()):
-            raise SuiteError(f"{where}.options: must be a table of strings, numbers or booleans, got {options!r}")
+        name, options = _table_entry(entry, where)
+        if not all(isinstance(v, str | int | float | bool) for v in options.values()):
+            raise SuiteError(f"{where}.options: solver options are strings, numbers or booleans, got {options!r}")
         spec = solver_spec(name, options)
     else:
         raise SuiteError(f"{where}: must be 'NAME[k=v,...]' or {{ name = ..., options = {{...}} }}, got {entry!r}")
@@ -166,8 +241,10 @@ def _matrix(block: Any, where: str) -> Matrix:
     unknown = sorted(set(block) - _MATRIX_KEYS)
     if unknown:
         raise SuiteError(f"{where}: unknown key {unknown[0]!r} (known: {', '.join(sorted(_MATRIX_KEYS))})")
-    names = _strings(block.get("scenarios", []), f"{where}.scenarios")
-    check_scenarios(names, f"{where}.scenarios")
+    listed = block.get("scenarios", [])
+    if not isinstance(listed, list):
+        raise SuiteError(f"{where}.scenarios: must be a list, got {listed!r}")
+    names = tuple(_scenario(e, f"{where}.scenarios[{i}]") for i, e in enumerate(listed))
     names += scenarios_of_problems(_strings(block.get("problems", []), f"{where}.problems"), f"{where}.problems")
     if not names:
         raise SuiteError(f"{where}: needs scenarios or problems")
@@ -175,7 +252,7 @@ def _matrix(block: Any, where: str) -> Matrix:
     if not isinstance(entries, list) or not entries:
         raise SuiteError(f"{where}.solvers: must be a non-empty list, got {entries!r}")
     specs = tuple(_solver_entry(e, f"{where}.solvers[{i}]") for i, e in enumerate(entries))
-    return Matrix(tuple(dict.fromkeys(names)), specs, _check_mode(block.get("mode", "closed_loop"), f"{where}.mode"))
+    return Matrix(unique_entries(names), specs, _check_mode(block.get("mode", "closed_loop"), f"{where}.mode"))
 
 
 def parse_suite(text: str, name: str, source: str = "<string>") -> Suite:

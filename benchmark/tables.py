@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
+import json
 import math
 
 import pandas as pd
+
+from formulations.spec import spec_label
 
 TABLE_COLUMNS = ["scenario", "solver", "options", "status", "cost", "switches", "switches_per_agent",
                  "max_violation", "integral_violation", "min_distance", "mean_step_ms", "max_step_ms"]
@@ -19,9 +22,31 @@ def _cell(value) -> str:
     return "" if text == "{}" else text.replace("|", "\\|")
 
 
+def scenario_labels(rows: pd.DataFrame) -> pd.Series:
+    """``scenario[k=v,...]`` per row from its ``scenario`` and ``scenario_options`` columns."""
+    if "scenario_options" not in rows.columns:
+        return rows["scenario"].astype(str)
+
+    def label(scenario, options) -> str:
+        try:
+            parsed = json.loads(options) if isinstance(options, str) and options else {}
+        except ValueError:
+            parsed = {}
+        return spec_label(str(scenario), parsed if isinstance(parsed, dict) else {})
+
+    return pd.Series([label(s, o) for s, o in zip(rows["scenario"], rows["scenario_options"])], index=rows.index)
+
+
 def markdown_table(rows: pd.DataFrame, columns: list[str] | None = None) -> str:
-    """A Markdown table of the given columns (default TABLE_COLUMNS; absent ones are skipped)."""
-    columns = [c for c in (columns or TABLE_COLUMNS) if c in rows.columns]
+    """A Markdown table of the given columns (default TABLE_COLUMNS; absent ones are skipped). The
+    scenario column shows the scenario's options (``egerstedt[n_intervals=20]``); ``seed`` is
+    shown (after ``options``) when the rows hold several seeds."""
+    columns = list(columns or TABLE_COLUMNS)
+    if "scenario" in rows.columns and len(rows):
+        rows = rows.assign(scenario=scenario_labels(rows))
+    if "seed" in rows.columns and rows["seed"].nunique() > 1 and "seed" not in columns:
+        columns.insert(columns.index("options") + 1 if "options" in columns else len(columns), "seed")
+    columns = [c for c in columns if c in rows.columns]
     lines = ["| " + " | ".join(columns) + " |", "|" + "|".join("---" for _ in columns) + "|"]
     for _, row in rows.iterrows():
         lines.append("| " + " | ".join(_cell(row[c]) for c in columns) + " |")

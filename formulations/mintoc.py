@@ -29,9 +29,12 @@ EULER_SUBSTEPS steps per control interval unless told otherwise.
 
 from __future__ import annotations
 
+import inspect
+
 import casadi as ca
 
 from .problem import ModeGroup, PathConstraint, Problem
+from .registry import builder
 
 EULER_SUBSTEPS = 120
 """Explicit Euler steps per control interval: 12000 steps on [0, 12] for N = 100 (our reading of
@@ -40,6 +43,7 @@ LOTKA_VOLTERRA_REFERENCE = {"relaxed": 1.34488, "sur": 1.35480, "sur_switches": 
                             "relaxed_continuous": 1.34408}
 
 
+@builder("lotka_volterra", "mintOC Lotka-Volterra fishing, w in {0, 1}, Euler N = 100")
 def lotka_volterra(n_intervals: int = 100, integrator: str = "euler", substeps: int = EULER_SUBSTEPS,
                    plant_integrator: str = "euler", plant_substeps: int = EULER_SUBSTEPS, c0: float = 0.4,
                    c1: float = 0.2, horizon_s: float = 12.0, max_switches: int | None = 2) -> Problem:
@@ -69,6 +73,7 @@ LOTKA_VOLTERRA_MULTIMODE_REFERENCE = {"relaxed": 1.82875272, "cia": 1.82878681}
 """mintOC, n_t = 12000 time steps on n_u = 400 control intervals (our N = 400, RK4)."""
 
 
+@builder("lotka_volterra_multimode", "mintOC Lotka-Volterra with three fishing options (SOS1), RK4 N = 400")
 def lotka_volterra_multimode(n_intervals: int = 400, integrator: str = "rk4", substeps: int = 1,
                              plant_integrator: str = "rk4", plant_substeps: int = 4,
                              horizon_s: float = 12.0, max_switches: int | None = None) -> Problem:
@@ -113,6 +118,7 @@ the copy we read). It matches the constraint on the first state x1 >= 0.4 (we ge
 with x2 >= 0.4 instead the relaxed value would be 0.9894."""
 
 
+@builder("egerstedt", "mintOC Egerstedt: 3 linear modes, hard x1 >= 0.4, RK4 N = 40")
 def egerstedt(n_intervals: int = 40, integrator: str = "rk4", substeps: int = 4, plant_integrator: str = "rk4",
               plant_substeps: int = 10, max_switches: int | None = None, x1_min: float = EGERSTEDT_X1_MIN) -> Problem:
     """The Egerstedt standard problem (Egerstedt, Wardi, Axelsson, IEEE TAC 51, 2006; mintOC "Egerstedt
@@ -157,6 +163,7 @@ DOUBLE_TANK_REFERENCE = {"minlp_gekko_apopt": 4.767757}
 solution on another discretisation, so only an upper bound of sorts for ours); no relaxed value published."""
 
 
+@builder("double_tank", "mintOC double tank: inflow 1 or 2, track level 3, RK4 N = 100")
 def double_tank(n_intervals: int = 100, integrator: str = "rk4", substeps: int = 2, plant_integrator: str = "rk4",
                 plant_substeps: int = 10, max_switches: int | None = None, horizon_s: float = 10.0,
                 k1: float = 2.0, k2: float = 3.0) -> Problem:
@@ -200,6 +207,7 @@ FULLER_SOFT_REFERENCE = {"relaxed": 1.45412214e-05, "cia": 2.40273813e-05}
 CIA values with n_t = 6000, n_u = 150 (Radau collocation in ampl_mintoc)."""
 
 
+@builder("fuller", "mintOC Fuller's problem, hard x(1) = (0.01, 0): chattering, RK4 N = 100")
 def fuller(n_intervals: int = 100, integrator: str = "rk4", substeps: int = 1, plant_integrator: str = "rk4",
            plant_substeps: int = 4, max_switches: int | None = None, soft: bool = False,
            terminal_weight: float = 1.0) -> Problem:
@@ -244,9 +252,14 @@ def fuller(n_intervals: int = 100, integrator: str = "rk4", substeps: int = 1, p
     )
 
 
+@builder("fuller", "mintOC Fuller's initial value problem: x(1) as a quadratic penalty, RK4 N = 100")
 def fuller_soft(**overrides) -> Problem:
     """Fuller's problem with the end state as a quadratic penalty (mintOC "Fuller's initial value problem")."""
     return fuller(**{"soft": True, **overrides})
+
+
+fuller_soft.__signature__ = inspect.signature(fuller).replace(
+    parameters=[p for p in inspect.signature(fuller).parameters.values() if p.name != "soft"])
 
 
 # ----------------------------------------------------------------------------- F-8 aircraft
@@ -277,6 +290,7 @@ def f8_rhs(x: ca.SX, v: ca.SX | float) -> ca.SX:
     )
 
 
+@builder("f8_aircraft", "mintOC F-8 aircraft, v in {-xi, xi}, fixed T = 3.78086 s, min ||x(T)||^2, RK4 N = 100")
 def f8_aircraft(n_intervals: int = 100, integrator: str = "rk4", substeps: int = 2, plant_integrator: str = "rk4",
                 plant_substeps: int = 10, max_switches: int | None = 3, horizon_s: float = F8_TIME_OPTIMAL_S,
                 xi_rad: float = F8_XI_RAD) -> Problem:

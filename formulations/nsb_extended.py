@@ -59,6 +59,7 @@ from .nsb_paper import MODE_NAMES as PAPER_MODE_NAMES
 from .nsb_paper import PARAMS_PER_ROBOT, UNSEEN_OFFSET_M, Obstacle, logic_rule
 from .nsb_supervisor import FiniteStateSupervisor, Threat, threat_function
 from .problem import Agent, ModeGroup, PathConstraint, Problem, ProblemError
+from .registry import builder, keyword_options
 
 PREDICTORS = ("static", "constant_velocity")
 RULES = ("fsm", "paper")
@@ -683,30 +684,31 @@ def build_formation(params: FormationParams | None = None, scenario: str = "nsb_
     )
 
 
-CROSSING_PREFIXES = {"nsb_crossing_h3_": True, "nsb_crossing_": False}
-"""Scenario name prefixes of the crossings, and whether they have the robot task (h = 3)."""
+@builder("nsb", "{n_robots} robots crossing a field through seeded static and moving obstacles, h = 2 "
+         "(M = 2 per robot), separable per robot", instances=(3, 10, 30))
+@keyword_options(CrossingParams, exclude=("robot_task",))
+def nsb_crossing(**overrides) -> Problem:
+    """``nsb_crossing_<n_robots>``: n robots crossing the field, h = 2 (options: :class:`CrossingParams` fields)."""
+    return build_crossing(**overrides)
 
 
-def crossing_scenario(scenario: str) -> dict | None:
-    """The builder arguments of a name ``nsb_crossing_<n>`` or ``nsb_crossing_h3_<n>`` (n >= 1), else None.
-
-    For example ``{"n_robots": 12, "robot_task": True}`` for ``nsb_crossing_h3_12``.
-    """
-    for prefix, robot_task in CROSSING_PREFIXES.items():
-        digits = scenario[len(prefix):]
-        if scenario.startswith(prefix) and digits.isdigit() and digits == str(int(digits)) and int(digits) >= 1:
-            return {"n_robots": int(digits), "robot_task": robot_task}
-    return None
+@builder("nsb", "{n_robots} robots crossing a field, h = 3 with inter-robot collision avoidance "
+         "(M = 6 per robot), centralized", instances=(3, 10))
+@keyword_options(CrossingParams, exclude=("robot_task",))
+def nsb_crossing_h3(**overrides) -> Problem:
+    """``nsb_crossing_h3_<n_robots>``: the crossing with the inter-robot collision task, h = 3."""
+    n_robots = overrides.pop("n_robots", CrossingParams.n_robots)
+    return build_crossing(n_robots, scenario=f"nsb_crossing_h3_{n_robots}", robot_task=True, **overrides)
 
 
-def build_crossing_scenario(scenario: str, **overrides) -> Problem:
-    """Build any ``nsb_crossing_<n>`` / ``nsb_crossing_h3_<n>`` by its name (ProblemError for another name)."""
-    arguments = crossing_scenario(scenario)
-    if arguments is None:
-        raise ProblemError(f"scenario: {scenario!r} is not nsb_crossing_<n> or nsb_crossing_h3_<n> with n >= 1")
-    return build_crossing(scenario=scenario, **{**arguments, **overrides})
+@builder("nsb", "4 robots in a rigid square formation past static and moving obstacles: h = 3 team tasks "
+         "(obstacle, formation, centroid), M = 6, centralized")
+@keyword_options(FormationParams)
+def nsb_formation(**overrides) -> Problem:
+    """``nsb_formation`` (options: :class:`FormationParams` fields)."""
+    return build_formation(**overrides)
 
 
 __all__ = ["CrossingLayout", "CrossingParams", "FieldWorld", "FormationParams", "build_crossing",
-           "build_crossing_from_params", "build_crossing_scenario", "build_formation", "crossing_scenario",
-           "generate_crossing"]
+           "build_crossing_from_params", "build_formation", "generate_crossing", "nsb_crossing", "nsb_crossing_h3",
+           "nsb_formation"]

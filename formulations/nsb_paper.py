@@ -43,6 +43,7 @@ import numpy as np
 
 from .nsb import composite_tasks, distance, motion_task, obstacle_task
 from .problem import Agent, ModeGroup, PathConstraint, Problem, ProblemError
+from .registry import builder, keyword_options
 
 PARAMS_PER_ROBOT = ("obstacle_x_m", "obstacle_y_m", "obstacle_vx_mps", "obstacle_vy_mps", "obstacle_seen", "measured_at_s")
 UNSEEN_OFFSET_M = 1.0e3
@@ -212,9 +213,25 @@ ENCOUNTER = NsbParams(starts_m=((9.0, 9.4),), reference_offsets_m=((1.0 + 1.9 * 
 """Robot 1 of the paper at t = 4.5 s, 1.1 m before its obstacle, as a small open-loop OCP (t shifted to 0)."""
 
 
+@builder("nsb", "one robot 1.1 m before its obstacle, N = 20 over 1 s (open-loop instance)")
+@keyword_options(NsbParams, **{f.name: getattr(ENCOUNTER, f.name) for f in fields(NsbParams)})
 def build_encounter(**overrides) -> Problem:
     """``nsb_encounter``: one robot meeting its obstacle; an open-loop instance for exact MIOCP solvers."""
     return build_from_params(_params(ENCOUNTER, overrides), name="nsb", scenario="nsb_encounter")
+
+
+@builder("nsb", "Chen et al. 2020: 3 robots, static obstacles (Figs. 4-7)")
+@keyword_options(NsbParams)
+def nsb_static(**overrides) -> Problem:
+    """``nsb_static``: the paper's three robots and static obstacles (options: :class:`NsbParams` fields)."""
+    return build("nsb_static", **overrides)
+
+
+@builder("nsb", "Chen et al. 2020: robot 1's obstacle moves at 2.14 m/s (eq. 24, Figs. 8-12)")
+@keyword_options(NsbParams, moving_obstacle=MOVING_OBSTACLE)
+def nsb_dynamic(**overrides) -> Problem:
+    """``nsb_dynamic``: robot 1's obstacle moves (eq. 24) (options: :class:`NsbParams` fields)."""
+    return build("nsb_dynamic", **overrides)
 
 
 def _params(base: NsbParams, overrides: dict) -> NsbParams:

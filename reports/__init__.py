@@ -23,6 +23,7 @@ import jinja2
 import pandas as pd
 
 from benchmark.storage import atomic_write_text, load_results
+from benchmark.tables import scenario_labels
 
 from . import figures, nsb_figures
 from .metadata import run_metadata
@@ -202,6 +203,7 @@ def _fill_problem(results: pd.DataFrame) -> pd.DataFrame:
     results = results.copy()
     for column in ("problem", "scenario", "mode"):
         results[column] = results[column].astype(object).where(results[column].notna(), "").astype(str)
+    results["scenario_label"] = scenario_labels(results)
     known = results[results["problem"] != ""].groupby("scenario")["problem"].first()
     missing = results["problem"] == ""
     results.loc[missing, "problem"] = results.loc[missing, "scenario"].map(known).fillna("")
@@ -209,13 +211,13 @@ def _fill_problem(results: pd.DataFrame) -> pd.DataFrame:
 
 
 def sections(results: pd.DataFrame, directory: Path) -> list[Section]:
-    """One section per (problem, scenario, mode), in the order the rows were stored."""
+    """One section per (problem, scenario with its options, mode), in the order the rows were stored."""
     out = []
     results = _fill_problem(results)
-    for k, ((problem, scenario, mode), rows) in enumerate(results.groupby(["problem", "scenario", "mode"],
+    for k, ((problem, scenario, mode), rows) in enumerate(results.groupby(["problem", "scenario_label", "mode"],
                                                                           sort=False, dropna=False)):
         runs = load_runs(rows, directory)
-        info = scenario_info(str(scenario))
+        info = scenario_info(str(rows["scenario"].iloc[0]), str(rows["scenario_options"].iloc[0]))
         if not any(r.frame is not None for r in runs):
             blocks = []
         elif mode == "open_loop":

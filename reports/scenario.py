@@ -8,6 +8,7 @@ metadata lacks a key, gets figures without that element.
 
 from __future__ import annotations
 
+import json
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from functools import lru_cache
@@ -107,21 +108,16 @@ def _number(value) -> float | None:
     return number if np.isfinite(number) and number > 0 else None
 
 
-def _summary(scenario: str) -> str:
-    """The registry's one-line summary of a scenario (what the CLI's ``list`` prints)."""
-    import formulations
-
-    spec = formulations.scenarios().get(scenario)
-    return str(getattr(spec, "summary", "") or "")
-
-
 @lru_cache(maxsize=64)
-def scenario_info(scenario: str) -> ScenarioInfo:
-    """The report's view of a registered scenario (an empty one if it cannot be built)."""
+def scenario_info(scenario: str, options_json: str = "") -> ScenarioInfo:
+    """The report's view of a scenario built with its options (a results row's ``scenario_options``
+    JSON); an empty one if it cannot be built."""
     try:
         import formulations
 
-        problem = formulations.build(scenario)
+        spec = formulations.get(scenario)
+        options = json.loads(options_json) if options_json else {}
+        problem = spec.build(options)
     except Exception:  # noqa: BLE001 - an unknown or broken scenario still gets its tables
         return ScenarioInfo()
     metadata = dict(problem.metadata or {})
@@ -131,6 +127,6 @@ def scenario_info(scenario: str) -> ScenarioInfo:
         sensing_radius_m=_number(metadata.get("sensing_radius_m", getattr(params, "sensing_radius_m", None))),
         obstacles=_obstacles(metadata),
         reference=_reference(metadata),
-        description=_summary(scenario) or str(getattr(problem, "description", "") or ""),
+        description=str(spec.summary or getattr(problem, "description", "") or ""),
         mode_descriptions=_mode_descriptions(problem),
     )

@@ -21,6 +21,8 @@ from typing import Any, ClassVar
 import numpy as np
 
 from formulations.problem import Problem
+from formulations.spec import convert
+from formulations.spec import kinds as option_kinds
 
 STATUSES = ("ok", "infeasible", "timeout", "error", "limit")
 """Allowed values of ``status`` (results contract)."""
@@ -124,9 +126,14 @@ class Solver(ABC):
     """One line for ``miocp-bench list``."""
     capabilities: ClassVar[Capabilities] = Capabilities()
     """What the solver can do (default: open and closed loop, nothing else)."""
+    install_hint: ClassVar[str] = ""
+    """What to install when ``available()`` says a package is missing (``show`` prints it)."""
 
     def __init__(self, **options: Any):
         self.options = parse_options(self.Options, options, self.name)
+        self.seed = 0
+        """The run's seed (repetition), set by the harness before ``compile``: a randomized
+        solver draws from ``numpy.random.default_rng(self.seed)``."""
 
     @classmethod
     def available(cls) -> Availability:
@@ -150,38 +157,13 @@ class Solver(ABC):
         return json.dumps(changed, sort_keys=True, default=str)
 
 
-_KINDS = {"bool": bool, "int": int, "float": float, "str": str}
-
-
-def _kinds(annotation: Any) -> tuple[type, ...]:
-    if isinstance(annotation, type):
-        return (annotation,)
-    return tuple(_KINDS.get(part.strip(), str) for part in str(annotation).split("|"))
-
-
-def _convert(value: Any, annotation: Any, key: str, solver: str) -> Any:
-    """A CLI string converted to the field's type; a Python value checked against it. A field typed
-    ``bool | str`` takes either (the options class normalizes, e.g. sur's jit)."""
-    kinds = _kinds(annotation)
-    if len(kinds) > 1 and (isinstance(value, kinds) or isinstance(value, str)):
-        return value
-    kind = kinds[0]
-    if not isinstance(value, str):
-        ok = isinstance(value, kind) and not (kind is int and isinstance(value, bool))
-        ok = ok or (kind is float and isinstance(value, int) and not isinstance(value, bool))
-        if not ok:
-            raise SolverError(f"{solver}: option {key}={value!r} is not a valid {kind.__name__}")
-        return float(value) if kind is float else value
+def convert_solver_option(value: Any, annotation: Any, key: str) -> Any:
+    """One option value as its field's type; a ValueError says ``option KEY=VALUE is not a valid TYPE``."""
     try:
-        if kind is bool:
-            if value.lower() in ("1", "true", "yes", "on"):
-                return True
-            if value.lower() in ("0", "false", "no", "off"):
-                return False
-            raise ValueError(value)
-        return kind(value)
+        return convert(value, annotation, key)
     except ValueError:
-        raise SolverError(f"{solver}: option {key}={value!r} is not a valid {kind.__name__}") from None
+        kinds = " or ".join(k if isinstance(k, str) else k.__name__ for k in option_kinds(annotation))
+        raise ValueError(f"option {key}={value!r} is not a valid {kinds}") from None
 
 
 def parse_options(options_cls: type, options: Mapping[str, Any], solver: str) -> Any:
@@ -191,11 +173,35 @@ def parse_options(options_cls: type, options: Mapping[str, Any], solver: str) ->
     if unknown:
         known = ", ".join(fields) or "none"
         raise SolverError(f"{solver}: unknown option {unknown[0]!r} (known: {known})")
-    values = {k: _convert(v, fields[k].type, k, solver) for k, v in options.items()}
+    try:
+        values = {k: convert_solver_option(v, fields[k].type, k) for k, v in options.items()}
+    except ValueError as exc:
+        raise SolverError(f"{solver}: {exc}") from None
     try:
         return options_cls(**values)
     except (TypeError, ValueError) as exc:
         raise SolverError(f"{solver}: {exc}") from None
+
+
+NOTICE_ENV = "MIOCP_BENCH_NOTICES"
+"""Set by the harness in a worker process: the file :func:`notify` appends to, which the suite
+process shows while the run goes on."""
+
+
+def notify(message: str) -> None:
+    """Tell the user what a long compile step is doing (e.g. that NLP functions are compiled to
+    C, and for how long), while it happens: in a worker of the harness, one line the suite
+    process shows (and logs); elsewhere, a line on stderr."""
+    path = os.environ.get(NOTICE_ENV)
+    line = " ".join(str(message).split())
+    if path:
+        try:
+            with open(path, "a", encoding="utf-8") as out:
+                out.write(line + "\n")
+            return
+        except OSError:
+            pass
+    print(f"miocp-bench: {line}", file=sys.stderr, flush=True)
 
 
 @contextlib.contextmanager

@@ -25,12 +25,15 @@ import os
 import shutil
 import subprocess
 import tempfile
+import time
 import warnings
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
 import casadi as ca
+
+from .base import notify
 
 JIT_FLAGS = ("-O1", "-fPIC", "-shared")
 """gcc flags: -O1 is what pays (-O0 code runs no faster than CasADi's interpreter); -O2/-O3
@@ -42,6 +45,8 @@ AUTO_MAX_INSTRUCTIONS = 400_000
 instructions in all (about one line of C each; gcc -O1 builds ~10 000 per second on one core):
 the paper's three robots (3 x 94 000) are built in ~20 s once, Lotka-Volterra's 12 000-step
 grid (5 million) stays interpreted."""
+GCC_INSTRUCTIONS_PER_S = 10_000
+"""What gcc -O1 builds per second and core, for the time estimate of a compile."""
 MODES = ("auto", "on", "off")
 ENV = "MIOCP_BENCH_JIT"
 """Set to ``off`` (or 0, false, no) to keep ``jit=auto`` interpreted, e.g. for test runs."""
@@ -164,10 +169,17 @@ def compiled_libraries(solvers: list[ca.Function], stems: list[str]) -> list[Pat
             cores = os.cpu_count() or 1
         failures: dict[Path, str] = {}
         if missing:
-            with ThreadPoolExecutor(max(1, min(len(missing), cores))) as pool:
+            workers = max(1, min(len(missing), cores))
+            size = sum(n_instructions(s) for s, src in zip(solvers, sources) if src.target in missing)
+            notify(f"compiling {len(missing)} NLP function librar{'ies' if len(missing) > 1 else 'y'} to C "
+                   f"({size} instructions, about {size / (GCC_INSTRUCTIONS_PER_S * workers):.0f} s with "
+                   f"{Path(compiler).name} on {workers} core{'s' if workers > 1 else ''}); once: cached in {cache_dir()}")
+            start = time.perf_counter()
+            with ThreadPoolExecutor(workers) as pool:
                 for target, why in zip(missing, pool.map(lambda s: _build(s, compiler), missing.values())):
                     if why:
                         failures[target] = why
+            notify(f"compiled to C in {time.perf_counter() - start:.0f} s")
         for why in dict.fromkeys(failures.values()):
             warnings.warn(f"jit: compiling the NLP functions failed ({why}); they stay interpreted", JitWarning,
                           stacklevel=3)

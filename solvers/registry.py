@@ -10,17 +10,18 @@ Solver classes are accepted too.
 
 from __future__ import annotations
 
-import importlib
-import re
 import warnings
 from functools import lru_cache
 from importlib.metadata import entry_points
 from typing import Any
 
+from formulations.registry import PathBroken, PathNotFound, import_path
+from formulations.spec import SpecError
+from formulations.spec import parse_spec as spec_parser
+
 from .base import Availability, Solver, SolverError
 
 GROUP = "miocp_bench.solvers"
-_SPEC = re.compile(r"^\s*(?P<name>[A-Za-z0-9_.:\-]+)\s*(\[(?P<opts>.*)\])?\s*$")
 
 
 class PluginError(SolverError):
@@ -55,19 +56,12 @@ def _load(name: str, ep) -> type[Solver]:
 def _import_path(path: str) -> type[Solver]:
     """``module:Class``: a module or attribute that does not exist is a usage error (SolverError);
     a module that exists but raises while importing is a broken plugin (PluginError)."""
-    module, _, attr = path.partition(":")
     try:
-        loaded = importlib.import_module(module)
-    except ModuleNotFoundError as exc:
-        if exc.name and (module == exc.name or module.startswith(exc.name + ".")):
-            raise SolverError(f"solver {path!r} could not be imported: {exc}") from None
-        raise PluginError(f"solver {path!r} failed to import: {type(exc).__name__}: {exc}") from None
-    except Exception as exc:  # noqa: BLE001 - the module's own failure, whatever it is
-        raise PluginError(f"solver {path!r} failed to import: {type(exc).__name__}: {exc}") from None
-    try:
-        cls = getattr(loaded, attr)
-    except AttributeError:
-        raise SolverError(f"solver {path!r} could not be imported: module {module!r} has no attribute {attr!r}") from None
+        cls = import_path(path)
+    except PathNotFound as exc:
+        raise SolverError(f"solver {path!r} {exc}") from None
+    except PathBroken as exc:
+        raise PluginError(f"solver {path!r} {exc}") from None
     if not (isinstance(cls, type) and issubclass(cls, Solver)):
         raise SolverError(f"solver {path!r} is not a subclass of solvers.Solver")
     return cls
@@ -149,14 +143,9 @@ def load_all() -> tuple[dict[str, type[Solver]], dict[str, str]]:
 
 
 def parse_spec(spec: str) -> tuple[str, dict[str, str]]:
-    """``"sur[integrator=rk4,substeps=2]"`` -> ``("sur", {"integrator": "rk4", "substeps": "2"})``."""
-    match = _SPEC.match(spec)
-    if not match:
-        raise SolverError(f"solver spec {spec!r} is not NAME or NAME[key=value,...]")
-    options = {}
-    for item in filter(None, (s.strip() for s in (match["opts"] or "").split(","))):
-        key, sep, value = item.partition("=")
-        if not sep or not key.strip():
-            raise SolverError(f"solver spec {spec!r}: option {item!r} is not key=value")
-        options[key.strip()] = value.strip()
-    return match["name"], options
+    """``"sur[integrator=rk4,substeps=2]"`` -> ``("sur", {"integrator": "rk4", "substeps": "2"})``
+    (the spec syntax of :mod:`formulations.spec`; a malformed spec is a SolverError)."""
+    try:
+        return spec_parser(spec, "solver")
+    except SpecError as exc:
+        raise SolverError(str(exc)) from None

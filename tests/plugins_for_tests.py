@@ -180,3 +180,79 @@ class SleepySolver(Solver):
         import time
 
         return _Fault(problem, lambda: time.sleep(self.options.seconds))
+
+
+# ----------------------------------------------------------------- problem plugins, seeds, notices
+
+def small_problem(n_intervals: int = 6, v_max_mps: float = 1.0, horizon_s: float = 0.6):
+    """A one-state problem with a speed bound (for problem-plugin tests)."""
+    import casadi as ca
+
+    from formulations import ModeGroup, Problem
+
+    x, w, t = ca.SX.sym("x"), ca.SX.sym("w", 2), ca.SX.sym("t")
+    return Problem(name="small", scenario="small", x=x, w=w, t=t, mode_dynamics=[ca.SX(1.0), ca.SX(-1.0)],
+                   mode_groups=[ModeGroup("switch", ("up", "down"))], state_names=["x"], x0=[0.0],
+                   x_lb=-v_max_mps, x_ub=v_max_mps, horizon_s=horizon_s, n_intervals=n_intervals,
+                   stage_cost=(x - 0.5) ** 2, integrator="euler", plant_integrator="euler", plant_substeps=1)
+
+
+def seeded_small_problem(seed: int = 0, n_intervals: int = 6):
+    """small_problem with a start drawn from the seed: a generated scenario."""
+    problem = small_problem(n_intervals)
+    x0 = float(np.random.default_rng(seed).uniform(-0.5, 0.5))
+    return problem.with_changes(x0=[x0], scenario=f"seeded_small_{seed}")
+
+
+def raising_problem():
+    """A builder that fails in its own code."""
+    raise RuntimeError("builder exploded")
+
+
+def not_a_problem():
+    """A builder that returns something else."""
+    return {"x": 1}
+
+
+class _Random(Compiled):
+    def __init__(self, problem, seed):
+        super().__init__(problem)
+        self.seed = seed
+        self.reset()
+
+    def reset(self):
+        self.rng = np.random.default_rng(self.seed)
+
+    def solve(self, x0, t0_s, p):
+        pr = self.problem
+        active = self.rng.integers(0, len(pr.mode_groups[0].modes), size=pr.n_intervals)
+        w = np.array([pr.modes_to_w([a] * pr.n_groups) for a in active])
+        return Solution("ok", w, np.tile(pr.u_init, (pr.n_intervals, 1)))
+
+
+class RandomSolver(Solver):
+    """Random modes drawn from the run's seed (Solver.seed): one distinct row per repetition."""
+
+    name = "random"
+
+    def compile(self, problem):
+        return _Random(problem, self.seed)
+
+
+class NoticeSolver(Solver):
+    """Announces a (pretend) long compile step through solvers.base.notify."""
+
+    name = "notice"
+
+    def compile(self, problem):
+        from solvers.base import notify
+
+        notify("pretending to compile the NLP functions to C (about 1 s)")
+        return _Fault(problem, lambda: None)
+
+
+class HintedUnavailableSolver(UnavailableSolver):
+    """Unavailable, and says what to install."""
+
+    name = "hinted_unavailable"
+    install_hint = "pip install imaginary-solver"

@@ -53,7 +53,7 @@ def test_a_crashing_solver_is_an_error_row_and_the_others_still_run(tmp_path):
     proc = run_cli("run", "--scenario", "nsb_static", "--solver", "plugins_for_tests:CrashingSolver",
                    "--solver", "fixed[mode=A]", "--out", str(tmp_path), "--json", "--no-report")
     assert proc.returncode == 1  # the suite finished, but says that a run failed
-    assert proc.stderr.strip() == f"1 of 2 runs failed (status error); see the error column and {tmp_path / 'paper.log'}"
+    assert proc.stderr.strip() == f"1 of 2 runs failed (status error); see the error column and {tmp_path / 'selection.log'}"
     rows = [json.loads(line) for line in proc.stdout.splitlines()]
     assert [r["status"] for r in rows] == ["error", "ok"]
     assert "solver exploded" in rows[0]["error"]
@@ -86,4 +86,6 @@ def test_an_unwritable_out_folder_is_a_usage_error(tmp_path):
     blocker = tmp_path / "file"
     blocker.write_text("not a folder")
     proc = run_cli("run", "--scenario", "nsb_static", "--solver", "logic", "--out", str(blocker))
-    assert_usage_error(proc, ["FileExistsError"])
+    assert_usage_error(proc, ["--out", str(blocker), "is a file"])
+    proc = run_cli("run", "--scenario", "nsb_static", "--solver", "logic", "--out", str(blocker / "inside"))
+    assert_usage_error(proc, ["NotADirectoryError"])

@@ -73,7 +73,7 @@ def test_the_other_rows_of_a_faulty_suite_are_those_of_a_run_in_process(fault_ru
 
 def test_the_suite_log_holds_every_run_and_the_crashed_workers_output(fault_run):
     out, _, _ = fault_run
-    log = (out / "paper.log").read_text()
+    log = (out / "selection.log").read_text()  # chosen by --scenario / --solver: no suite name
     assert log.count("] nsb_encounter ") == len(FAULTS) + 3
     assert "Fatal Python error: Aborted" in log and "timeout" in log
 
@@ -316,7 +316,7 @@ def test_builtin_suites_are_declared_in_toml_and_load():
 
     assert {"paper", "mixed-integer"} <= set(builtin_suites())
     paper = builtin_suite("paper")
-    assert paper.matrices[0].scenarios == ("nsb_static", "nsb_dynamic")
+    assert paper.matrices[0].scenario_names == ("nsb_static", "nsb_dynamic")
     assert paper.matrices[0].solvers == ("sur", "logic") and paper.matrices[0].mode == "closed_loop"
 
 

@@ -180,7 +180,7 @@ def test_bad_input_names_the_field():
 
 def test_the_suite_covers_every_mintoc_problem_with_known_solvers():
     suite = builtin_suite("mintoc")
-    scenarios = {s for m in suite.matrices for s in m.scenarios}
+    scenarios = {s for m in suite.matrices for s in m.scenario_names}
     assert scenarios == set(MINTOC_SCENARIOS)
     assert all(m.mode == "open_loop" for m in suite.matrices)
     names = {solvers.parse_spec(spec)[0] for m in suite.matrices for spec in m.solvers}

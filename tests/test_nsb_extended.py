@@ -253,7 +253,7 @@ def test_crossing_separates_per_robot_formation_does_not():
     crossing = formulations.build("nsb_crossing_3")
     assert crossing.separability() == ""
     assert crossing.n_groups == 3 and all(len(g.modes) == 2 for g in crossing.mode_groups)
-    coupled = formulations.build("nsb_crossing_3", robot_task=True)
+    coupled = formulations.build("nsb_crossing_h3_3")
     assert "depend on another agent" in coupled.separability()
     assert all(len(g.modes) == 6 for g in coupled.mode_groups)
     formation = formulations.build("nsb_formation")
@@ -358,19 +358,24 @@ def test_bad_parameters_name_the_field():
     with pytest.raises(ProblemError, match="offsets_m"):
         formulations.build("nsb_formation", offsets_m=((0.0, 0.0),))
     with pytest.raises(ProblemError, match="rule"):
-        formulations.build("nsb_crossing_3", robot_task=True, rule="paper")
+        formulations.build("nsb_crossing_h3_3", rule="paper")
 
 
-def test_crossing_scenario_names():
-    assert nsb_extended.crossing_scenario("nsb_crossing_12") == {"n_robots": 12, "robot_task": False}
-    assert nsb_extended.crossing_scenario("nsb_crossing_h3_5") == {"n_robots": 5, "robot_task": True}
-    for name in ("nsb_crossing_0", "nsb_crossing_", "nsb_crossing_03", "nsb_crossing_x", "nsb_crossing_h3_", "nsb_static"):
-        assert nsb_extended.crossing_scenario(name) is None
-    problem = nsb_extended.build_crossing_scenario("nsb_crossing_h3_4")
+def test_crossing_names_are_instances_of_two_templates():
+    twelve = formulations.get("nsb_crossing_12")
+    assert twelve.template == "nsb_crossing_<n_robots>" and twelve.fixed == {"n_robots": 12} and twelve.seeded
+    h3 = formulations.get("nsb_crossing_h3_5")
+    assert h3.template == "nsb_crossing_h3_<n_robots>" and h3.fixed == {"n_robots": 5}
+    assert "n_robots" not in twelve.parameters and "robot_task" not in h3.parameters  # the name says them
+    for name in ("nsb_crossing_", "nsb_crossing_03", "nsb_crossing_x", "nsb_crossing_h3_", "nsb_crossing_h3_x"):
+        assert not formulations.is_known(name), name
+    with pytest.raises(ProblemError, match="^n_robots: must be an integer >= 1"):
+        formulations.build("nsb_crossing_0")
+    problem = formulations.build("nsb_crossing_h3_4")
     assert problem.scenario == "nsb_crossing_h3_4" and problem.nx == 8 and len(problem.mode_groups[0].modes) == 6
     assert formulations.build("nsb_crossing_h3_3").scenario == "nsb_crossing_h3_3"
-    with pytest.raises(ProblemError, match="scenario"):
-        nsb_extended.build_crossing_scenario("nsb_crossing_many")
+    with pytest.raises(ProblemError, match="unknown scenario 'nsb_crossing_many'"):
+        formulations.build("nsb_crossing_many")
 
 
 def test_tie_break_prefers_the_safe_mode():

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import functools
 import json
+import os
 import re
 import shutil
 import subprocess
@@ -606,8 +607,9 @@ def bench_json(tmp_path_factory) -> Path:
     out = folder / "bench.json"
     proc = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", str(folder),
                            "--benchmark-enable", "--benchmark-only", "--benchmark-json", str(out),
-                           "--rootdir", str(folder), "-c", "/dev/null"],
-                          capture_output=True, text=True, cwd=folder, timeout=300)
+                           "--rootdir", str(folder), "-c", "/dev/null", "-p", "no:xdist"],
+                          capture_output=True, text=True, cwd=folder, timeout=300,
+                          env={k: v for k, v in os.environ.items() if not k.startswith("PYTEST_XDIST")})
     assert proc.returncode == 0, proc.stdout + proc.stderr
     return out
 

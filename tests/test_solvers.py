@@ -186,7 +186,7 @@ def test_infeasible_steps_are_recorded_in_the_closed_loop():
 
 
 def test_scenario_parameters_are_validated_by_name():
-    with pytest.raises(ProblemError, match="^slak: unknown NSB parameter"):
+    with pytest.raises(ProblemError, match="^slak: unknown option of scenario nsb_static"):
         formulations.build("nsb_static", slak=3)
     with pytest.raises(ProblemError, match="^predictor"):
         formulations.build("nsb_static", predictor="oracle")

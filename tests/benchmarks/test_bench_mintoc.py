@@ -18,7 +18,7 @@ def _mintoc_scenarios() -> list[str]:
         suite = builtin_suite("mintoc")
     except SuiteError:
         return []
-    return list(dict.fromkeys(s for m in suite.matrices for s in m.scenarios))
+    return list(dict.fromkeys(s for m in suite.matrices for s in m.scenario_names))
 
 
 SCENARIOS = _mintoc_scenarios()

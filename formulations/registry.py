@@ -1,0 +1,387 @@
+"""Scenario discovery through entry points (group ``miocp_bench.problems``), the built-in library included.
+
+An entry point's name is a scenario name and its value a callable that returns a
+:class:`~formulations.problem.Problem`; the callable's keyword parameters are the scenario's
+options (``egerstedt[n_intervals=20]``), checked against its signature and converted to their
+annotated types. A builder with a ``seed`` parameter is *seeded*: the harness builds it with the
+run's seed (repetitions). A package registers its own scenarios the same way::
+
+    [project.entry-points."miocp_bench.problems"]
+    heater = "mypkg.problems:build_heater"
+
+A name may be a *template* with placeholders for parameters, ``nsb_crossing_<n_robots>``: it stands
+for every name with a value in the placeholder (an integer where the parameter is annotated
+``int``), built with that value. Scenarios can also be named as ``module:function`` without
+registering anything; a module in the working folder is found too.
+
+A builder may describe itself with the :func:`builder` decorator (its problem family, a one-line
+summary, the instances of a template that ``list`` shows); without it the family is the
+scenario's name and the summary the first line of its docstring.
+
+Broken plugins never take the others down: an entry point that fails to import or is not
+callable, or a builder that raises something other than a ProblemError (or returns something
+other than a Problem), is a :class:`ProblemPluginError`, a warning in :func:`load_all` and an
+``error`` row in a run. A ProblemError (a malformed definition, a bad option value) and unknown
+names or options are the user's: they stop a run before it starts.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import importlib
+import inspect
+import os
+import re
+import sys
+import warnings
+from collections.abc import Callable, Iterable, Mapping
+from dataclasses import dataclass, field
+from functools import lru_cache
+from importlib.metadata import entry_points
+from typing import Any
+
+from .problem import Problem, ProblemError
+from .spec import SpecError, convert, option_text, parse_spec
+
+GROUP = "miocp_bench.problems"
+BUILTIN_SOURCE = "miocp-bench"
+_PLACEHOLDER = re.compile(r"<([A-Za-z_][A-Za-z0-9_]*)>")
+
+
+class ProblemPluginError(ProblemError):
+    """A scenario that exists but is broken: its entry point or module fails to import, it is not
+    callable, or its builder raises something other than a ProblemError or returns no Problem.
+    A run records it as an ``error`` row; the other ProblemErrors stop a run upfront."""
+
+
+def builder(problem: str | None = None, summary: str | None = None,
+            instances: Iterable[Any] = ()) -> Callable[[Callable[..., Problem]], Callable[..., Problem]]:
+    """Describe a scenario builder: its problem family (``problems = [...]`` in suites selects
+    every scenario of a family), a one-line summary (``list``), and for a template entry point
+    (one placeholder) the values that ``list`` and ``problems = [...]`` expand it to."""
+    def mark(fn: Callable[..., Problem]) -> Callable[..., Problem]:
+        fn.problem_family = problem
+        fn.summary = summary
+        fn.instances = tuple(instances)
+        return fn
+
+    return mark
+
+
+def keyword_options(params_cls: type, exclude: Iterable[str] = (), **defaults: Any
+                    ) -> Callable[[Callable[..., Problem]], Callable[..., Problem]]:
+    """Give a ``**overrides`` builder the signature of a parameters dataclass: one keyword option
+    per field (with its annotation, and its default or the one given here), so that options are
+    checked and converted like any builder's. ``exclude`` drops fields the builder sets itself."""
+    skipped = set(exclude)
+    parameters = [inspect.Parameter(f.name, inspect.Parameter.KEYWORD_ONLY, annotation=f.type,
+                                    default=defaults.get(f.name, _default(f)))
+                  for f in dataclasses.fields(params_cls) if f.name not in skipped and f.init]
+
+    def mark(fn: Callable[..., Problem]) -> Callable[..., Problem]:
+        fn.__signature__ = inspect.Signature(parameters, return_annotation="Problem")
+        fn.options_class = params_cls
+        return fn
+
+    return mark
+
+
+def _default(f: dataclasses.Field) -> Any:
+    if f.default is not dataclasses.MISSING:
+        return f.default
+    if f.default_factory is not dataclasses.MISSING:
+        return f.default_factory()
+    return inspect.Parameter.empty
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A scenario: its name, the builder and what the name fixes (a template's placeholders).
+
+    ``problem`` is the family, ``summary`` one line, ``source`` where it comes from (the
+    distribution that registers it, or the ``module:function`` path).
+    """
+
+    name: str
+    problem: str
+    summary: str
+    builder: Callable[..., Problem] = field(repr=False)
+    source: str = BUILTIN_SOURCE
+    fixed: Mapping[str, Any] = field(default_factory=dict)
+    template: str = ""
+    """The entry point's template (``nsb_crossing_<n_robots>``) this name instantiates, or ""."""
+
+    @property
+    def parameters(self) -> dict[str, inspect.Parameter]:
+        """The options a user may give: the builder's keyword parameters, minus those the name fixes."""
+        try:
+            signature = inspect.signature(self.builder)
+        except (TypeError, ValueError):
+            return {}
+        kinds = (inspect.Parameter.POSITIONAL_OR_KEYWORD, inspect.Parameter.KEYWORD_ONLY)
+        return {name: p for name, p in signature.parameters.items() if p.kind in kinds and name not in self.fixed}
+
+    @property
+    def accepts_any_option(self) -> bool:
+        """The builder takes ``**kwargs`` without a declared signature: options are passed unchecked."""
+        try:
+            signature = inspect.signature(self.builder)
+        except (TypeError, ValueError):
+            return True
+        return any(p.kind is inspect.Parameter.VAR_KEYWORD for p in signature.parameters.values())
+
+    @property
+    def seeded(self) -> bool:
+        """A generated scenario: built with ``seed=`` the run's seed (repetitions)."""
+        return "seed" in self.parameters
+
+    def check_options(self, options: Mapping[str, Any]) -> dict[str, Any]:
+        """The options converted to the builder's parameter types; an unknown key or a value that
+        fits no annotated type is a ProblemError naming it."""
+        known = self.parameters
+        out = {}
+        for key, value in options.items():
+            parameter = known.get(key)
+            if parameter is None:
+                if self.accepts_any_option:
+                    out[key] = value
+                    continue
+                names = ", ".join(known) or "none"
+                raise ProblemError(f"{key}: unknown option of scenario {self.name} (known: {names})")
+            annotation = parameter.annotation
+            if annotation is inspect.Parameter.empty:
+                annotation = type(parameter.default) if parameter.default not in (None, inspect.Parameter.empty) \
+                    else str
+            try:
+                out[key] = convert(value, annotation, key)
+            except ValueError as exc:
+                raise ProblemError(f"{exc} (an option of scenario {self.name})") from None
+        return out
+
+    def build(self, options: Mapping[str, Any] | None = None, seed: int | None = None) -> Problem:
+        """The scenario's Problem with ``options`` (checked) and, if it is seeded and no seed option
+        is given, ``seed``. A ProblemError is the definition's or the options'; any other failure
+        is the plugin's (ProblemPluginError naming it)."""
+        kwargs = {**self.fixed, **self.check_options(options or {})}
+        if seed is not None and self.seeded:
+            kwargs.setdefault("seed", seed)
+        try:
+            problem = self.builder(**kwargs)
+        except ProblemError:
+            raise
+        except Exception as exc:  # noqa: BLE001 - the plugin's failure, whatever it is
+            raise ProblemPluginError(f"scenario {self.name!r} ({self.source}) failed to build: "
+                                     f"{type(exc).__name__}: {exc}") from None
+        if not isinstance(problem, Problem):
+            raise ProblemPluginError(f"scenario {self.name!r} ({self.source}) returned {type(problem).__name__}, "
+                                     "not a formulations.Problem")
+        return problem
+
+
+# --------------------------------------------------------------------------- discovery
+@dataclass(frozen=True)
+class _Entry:
+    name: str
+    value: str
+    source: str
+    pattern: re.Pattern | None = None
+    load: Callable[[], Any] = field(default=lambda: None, repr=False, compare=False)
+
+
+def _template_pattern(name: str) -> re.Pattern | None:
+    if not _PLACEHOLDER.search(name):
+        return None
+    parts, last = [], 0
+    for match in _PLACEHOLDER.finditer(name):
+        parts += [re.escape(name[last:match.start()]), f"(?P<{match[1]}>[A-Za-z0-9.+-]+)"]
+        last = match.end()
+    return re.compile("".join(parts) + re.escape(name[last:]) + "$")
+
+
+@lru_cache(maxsize=1)
+def _discover() -> tuple[dict[str, _Entry], tuple[_Entry, ...]]:
+    """Entry points of the group: plain names, and templates (first registration wins)."""
+    plain: dict[str, _Entry] = {}
+    templates: dict[str, _Entry] = {}
+    for ep in entry_points(group=GROUP):
+        source = ep.dist.name if ep.dist is not None else "unknown distribution"
+        entry = _Entry(ep.name, ep.value, source, _template_pattern(ep.name), ep.load)
+        target = templates if entry.pattern is not None else plain
+        if ep.name in target:
+            warnings.warn(f"scenario {ep.name!r} registered twice; keeping {target[ep.name].value}", stacklevel=3)
+            continue
+        target[ep.name] = entry
+    return plain, tuple(templates.values())
+
+
+def _describe(name: str, fn: Callable[..., Problem], source: str, fixed: Mapping[str, Any] | None = None,
+              template: str = "") -> Scenario:
+    if not callable(fn):
+        raise ProblemPluginError(f"scenario {name!r} ({source}) is {type(fn).__name__}, not a callable returning a Problem")
+    doc = (inspect.getdoc(fn) or "").strip().splitlines()
+    summary = getattr(fn, "summary", None) or (doc[0] if doc else "")
+    family = getattr(fn, "problem_family", None) or (template or name)
+    return Scenario(name, family, summary, fn, source, dict(fixed or {}), template)
+
+
+def _load(entry: _Entry) -> Callable[..., Problem]:
+    try:
+        return entry.load()
+    except Exception as exc:  # noqa: BLE001 - a broken plugin must not take the others down
+        raise ProblemPluginError(f"scenario {entry.name!r} failed to load from {entry.value} ({entry.source}): "
+                                 f"{type(exc).__name__}: {exc}") from None
+
+
+def _instantiate(entry: _Entry, name: str) -> Scenario | None:
+    """The scenario ``name`` of a template entry, or None if the name does not fit it."""
+    match = entry.pattern.match(name)
+    if match is None:
+        return None
+    fn = _load(entry)
+    scenario = _describe(name, fn, entry.source, template=entry.name)
+    fixed = {}
+    for key, text in match.groupdict().items():
+        parameter = scenario.parameters.get(key)
+        annotation = parameter.annotation if parameter is not None else str
+        try:
+            fixed[key] = convert(text, annotation, key)
+        except ValueError:
+            return None
+        if not isinstance(fixed[key], str) and option_text(fixed[key]) != text:
+            return None  # one name per instance: nsb_crossing_3, not nsb_crossing_03
+    summary = scenario.summary
+    try:
+        summary = summary.format(**fixed)
+    except (KeyError, IndexError, ValueError):
+        pass
+    return dataclasses.replace(scenario, fixed=fixed, summary=summary)
+
+
+def import_user_module(module: str):
+    """``importlib.import_module``, also finding modules in the working folder (appended to the
+    search path, so the working folder never shadows an installed package)."""
+    try:
+        return importlib.import_module(module)
+    except ModuleNotFoundError as exc:
+        cwd = os.getcwd()
+        if not exc.name or not (module == exc.name or module.startswith(exc.name + ".")) or cwd in sys.path:
+            raise
+        sys.path.append(cwd)
+        importlib.invalidate_caches()
+        return importlib.import_module(module)
+
+
+class PathNotFound(LookupError):
+    """A ``module:attribute`` whose module or attribute does not exist (the user's mistake)."""
+
+
+class PathBroken(RuntimeError):
+    """A ``module:attribute`` whose module exists but raises while it is imported (the plugin's)."""
+
+
+def import_path(path: str):
+    """The object named by ``module:attribute``, its module found in the working folder too
+    (:func:`import_user_module`); PathNotFound or PathBroken saying why not."""
+    module, _, attr = path.partition(":")
+    try:
+        loaded = import_user_module(module)
+    except ModuleNotFoundError as exc:
+        if exc.name and (module == exc.name or module.startswith(exc.name + ".")):
+            raise PathNotFound(f"could not be imported: {exc}") from None
+        raise PathBroken(f"failed to import: {type(exc).__name__}: {exc}") from None
+    except Exception as exc:  # noqa: BLE001 - the module's own failure, whatever it is
+        raise PathBroken(f"failed to import: {type(exc).__name__}: {exc}") from None
+    try:
+        return getattr(loaded, attr)
+    except AttributeError:
+        raise PathNotFound(f"could not be imported: module {module!r} has no attribute {attr!r}") from None
+
+
+def _import_path(path: str) -> Scenario:
+    """``module:function``: a module or attribute that does not exist is a usage error
+    (ProblemError); a module that exists but raises while importing is a broken plugin."""
+    try:
+        fn = import_path(path)
+    except PathNotFound as exc:
+        raise ProblemError(f"scenario {path!r} {exc}") from None
+    except PathBroken as exc:
+        raise ProblemPluginError(f"scenario {path!r} {exc}") from None
+    if not callable(fn):
+        raise ProblemError(f"scenario {path!r} is {type(fn).__name__}, not a callable returning a Problem")
+    return _describe(path, fn, path)
+
+
+def placeholders(template: str) -> list[str]:
+    """The parameter names in a template's placeholders (``nsb_crossing_<n_robots>``: ``n_robots``)."""
+    return _PLACEHOLDER.findall(template)
+
+
+def names() -> list[str]:
+    """Registered scenario names and templates, sorted (broken ones included)."""
+    plain, templates = _discover()
+    return sorted([*plain, *(t.name for t in templates)])
+
+
+def get(name: str) -> Scenario:
+    """The scenario of a registered name, a template's instance (``nsb_crossing_30``) or a
+    ``module:function`` path. An unknown name is a ProblemError listing the known ones; a
+    registered plugin that fails to load is a ProblemPluginError."""
+    if not isinstance(name, str) or not name.strip():
+        raise ProblemError(f"scenario: expected a name, got {name!r}")
+    plain, templates = _discover()
+    if name in plain:
+        return _describe(name, _load(plain[name]), plain[name].source)
+    for entry in templates:
+        scenario = _instantiate(entry, name)
+        if scenario is not None:
+            return scenario
+    if ":" in name:
+        return _import_path(name)
+    raise ProblemError(f"scenario: unknown scenario {name!r} (known: {', '.join(names())}; "
+                       "or module:function)")
+
+
+def parse(spec: str) -> tuple[str, dict[str, str]]:
+    """``"egerstedt[n_intervals=20]"`` -> ``("egerstedt", {"n_intervals": "20"})`` (a ProblemError if malformed)."""
+    try:
+        return parse_spec(spec, "scenario")
+    except SpecError as exc:
+        raise ProblemError(str(exc)) from None
+
+
+def build(name: str, options: Mapping[str, Any] | None = None, seed: int | None = None) -> Problem:
+    """``get(name).build(options, seed)``."""
+    return get(name).build(options, seed)
+
+
+def load_all() -> tuple[dict[str, Scenario], dict[str, str]]:
+    """Every registered scenario that loads, templates expanded to their declared instances, and
+    the error of each one that does not (also issued as a warning)."""
+    plain, templates = _discover()
+    loaded: dict[str, Scenario] = {}
+    errors: dict[str, str] = {}
+    entries = sorted([*plain.values(), *templates], key=lambda e: (e.source != BUILTIN_SOURCE, e.name))
+    for entry in entries:
+        try:
+            if entry.pattern is None:
+                loaded[entry.name] = _describe(entry.name, _load(entry), entry.source)
+                continue
+            fn = _load(entry)
+            for value in getattr(fn, "instances", ()):
+                name = _PLACEHOLDER.sub(str(value), entry.name)
+                loaded[name] = _instantiate(entry, name) or _describe(name, fn, entry.source, template=entry.name)
+        except ProblemError as exc:
+            errors[entry.name] = str(exc)
+            warnings.warn(str(exc), stacklevel=2)
+    return loaded, errors
+
+
+def templates() -> dict[str, Scenario]:
+    """The template entry points that load, by template name (``nsb_crossing_<n_robots>``)."""
+    out = {}
+    for entry in _discover()[1]:
+        try:
+            out[entry.name] = _describe(entry.name, _load(entry), entry.source, template=entry.name)
+        except ProblemError:
+            continue
+    return out

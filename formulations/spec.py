@@ -1,0 +1,225 @@
+"""Specs: ``NAME`` or ``NAME[key=value,...]``, the one syntax of scenarios and solvers.
+
+``parse_spec("egerstedt[n_intervals=20]")`` gives ``("egerstedt", {"n_intervals": "20"})``; the
+values stay strings until :func:`convert` turns them into the type of the option they set (a
+builder's parameter annotation, a solver's Options field). A value may hold brackets and commas
+inside parentheses or brackets, e.g. ``starts_m=((0, 0), (1, 1))``: the split is at top-level
+commas only. :func:`spec_label` writes the canonical form (keys sorted), which names a
+configuration in tables and in the run's identity.
+"""
+
+from __future__ import annotations
+
+import ast
+import json
+import math
+import re
+from collections.abc import Mapping
+from typing import Any
+
+_SPEC = re.compile(r"^\s*(?P<name>[A-Za-z0-9_.:\-]+)\s*(\[(?P<opts>.*)\])?\s*$", re.DOTALL)
+MAX_SPEC_CHARS = 10_000
+"""Longer specs are refused before they are parsed."""
+
+
+class SpecError(ValueError):
+    """A malformed spec or option value; the message names it."""
+
+
+def _split_top_level(text: str) -> list[str]:
+    """``text`` split at the commas outside (), [] and {}."""
+    parts, depth, start = [], 0, 0
+    for i, char in enumerate(text):
+        if char in "([{":
+            depth += 1
+        elif char in ")]}":
+            depth -= 1
+            if depth < 0:
+                raise SpecError(f"unbalanced {char!r} in {text!r}")
+        elif char == "," and depth == 0:
+            parts.append(text[start:i])
+            start = i + 1
+    if depth:
+        raise SpecError(f"unbalanced brackets in {text!r}")
+    parts.append(text[start:])
+    return parts
+
+
+def parse_spec(spec: str, kind: str = "spec") -> tuple[str, dict[str, str]]:
+    """``"sur[integrator=rk4,substeps=2]"`` -> ``("sur", {"integrator": "rk4", "substeps": "2"})``.
+
+    ``kind`` (``solver``, ``scenario``) starts the message of a SpecError.
+    """
+    if not isinstance(spec, str) or len(spec) > MAX_SPEC_CHARS:
+        raise SpecError(f"{kind} spec must be a string of at most {MAX_SPEC_CHARS} characters")
+    match = _SPEC.match(spec)
+    if not match:
+        raise SpecError(f"{kind} spec {spec!r} is not NAME or NAME[key=value,...]")
+    options: dict[str, str] = {}
+    try:
+        items = _split_top_level(match["opts"] or "")
+    except SpecError as exc:
+        raise SpecError(f"{kind} spec {spec!r}: {exc}") from None
+    for item in filter(None, (s.strip() for s in items)):
+        key, sep, value = item.partition("=")
+        if not sep or not key.strip():
+            raise SpecError(f"{kind} spec {spec!r}: option {item!r} is not key=value")
+        if key.strip() in options:
+            raise SpecError(f"{kind} spec {spec!r}: option {key.strip()!r} given twice")
+        options[key.strip()] = value.strip()
+    return match["name"], options
+
+
+def option_text(value: Any) -> str:
+    """How an option value is written in a spec (booleans lower case, tuples as Python literals)."""
+    if isinstance(value, bool):
+        return str(value).lower()
+    return str(value) if not isinstance(value, (list, tuple)) else repr(_tuples(value))
+
+
+def spec_label(name: str, options: Mapping[str, Any] | None = None) -> str:
+    """The canonical ``name[k=v,...]`` (keys sorted; plain ``name`` without options)."""
+    if not options:
+        return name
+    return f"{name}[{','.join(f'{k}={option_text(options[k])}' for k in sorted(options))}]"
+
+
+def options_json(options: Mapping[str, Any]) -> str:
+    """Options as canonical JSON (keys sorted), as the results columns store them."""
+    return json.dumps(dict(options), sort_keys=True, default=str)
+
+
+# --------------------------------------------------------------------------- typed values
+_SCALARS = {"bool": bool, "int": int, "float": float, "str": str, "None": type(None), "NoneType": type(None)}
+_TRUE, _FALSE = ("1", "true", "yes", "on"), ("0", "false", "no", "off")
+
+
+def _split_union(annotation: str) -> list[str]:
+    parts, depth, start = [], 0, 0
+    for i, char in enumerate(annotation):
+        depth += char == "["
+        depth -= char == "]"
+        if char == "|" and depth == 0:
+            parts.append(annotation[start:i].strip())
+            start = i + 1
+    parts.append(annotation[start:].strip())
+    return parts
+
+
+def kinds(annotation: Any) -> tuple[type | str, ...]:
+    """The alternatives of an annotation: scalar types (bool, int, float, str, NoneType), and
+    ``"literal"`` for anything else (tuples, sequences, other classes), which a string spells as
+    a Python literal. Unannotated parameters take strings."""
+    if annotation is None or annotation is Any or annotation == "Any":
+        return (str,)
+    if isinstance(annotation, type):
+        return (annotation,) if annotation in _SCALARS.values() else ("literal",)
+    text = str(annotation).replace("typing.", "").replace("Optional[", "None | ").strip()
+    out: list[type | str] = []
+    for part in _split_union(text.rstrip("]") if text.startswith("None | ") else text):
+        found = _SCALARS.get(part, "literal")
+        if found not in out:
+            out.append(found)
+    return tuple(out)
+
+
+def _tuples(value: Any) -> Any:
+    """Lists (JSON, TOML arrays) as tuples, recursively: option values are immutable."""
+    if isinstance(value, (list, tuple)):
+        return tuple(_tuples(v) for v in value)
+    return value
+
+
+def _from_string(text: str, alternatives: tuple[type | str, ...]) -> Any:
+    word = text.strip()
+    if type(None) in alternatives and word.lower() in ("none", "null"):
+        return None
+    for kind in alternatives:
+        if kind is bool and word.lower() in _TRUE + _FALSE:
+            return word.lower() in _TRUE
+        if kind is int and re.fullmatch(r"[+-]?\d+", word):
+            return int(word)
+        if kind is float:
+            try:
+                number = float(word)
+            except ValueError:
+                continue
+            if math.isfinite(number):
+                return number
+        if kind == "literal":
+            try:
+                return _tuples(ast.literal_eval(word))
+            except (ValueError, SyntaxError, MemoryError, RecursionError):
+                continue
+    if str in alternatives:
+        return text
+    raise ValueError
+
+
+def _matches(value: Any, kind: type | str) -> bool:
+    if kind == "literal":
+        return not isinstance(value, str)
+    if kind is int:
+        return isinstance(value, int) and not isinstance(value, bool)
+    if kind is float:  # NaN and inf are numbers: whether they are allowed is the option owner's call
+        return isinstance(value, (int, float)) and not isinstance(value, bool)
+    return isinstance(value, kind)
+
+
+def convert(value: Any, annotation: Any, what: str) -> Any:
+    """``value`` (a string from a spec, or a TOML / JSON / Python value) as the annotated type.
+
+    A string is parsed as the first alternative it spells (bool words, an integer, a finite
+    number, a Python literal for non-scalar types) or kept as a string where ``str`` is allowed;
+    another value must already be one of the alternatives (an int is a valid float). Lists become
+    tuples. ``what`` names the option in the ValueError of a value that fits no alternative.
+    """
+    alternatives = kinds(annotation)
+    names = " or ".join(k if isinstance(k, str) else k.__name__ for k in alternatives)
+    if isinstance(value, str):
+        try:
+            return _from_string(value, alternatives)
+        except ValueError:
+            raise ValueError(f"{what}: {value!r} is not a valid {names}") from None
+    for kind in alternatives:
+        if _matches(value, kind):
+            return float(value) if kind is float else _tuples(value)
+    raise ValueError(f"{what}: {value!r} is not a valid {names}")
+
+
+# --------------------------------------------------------------------------- documentation of fields
+def field_help(cls: type) -> dict[str, str]:
+    """One line of help per field of a (dataclass) class, from its source: the attribute
+    docstring under the field (its first paragraph), else the comment at the end of its line. Fields
+    inherited from base classes are documented where they are defined; fields without either are
+    missing from the result."""
+    import inspect
+    import io
+    import tokenize
+
+    out: dict[str, str] = {}
+    for klass in reversed(cls.__mro__):
+        try:
+            source = inspect.getsource(klass)
+        except (OSError, TypeError):
+            continue
+        source = inspect.cleandoc("\n" + source) if source.startswith((" ", "\t")) else source
+        try:
+            tree = ast.parse(source)
+        except SyntaxError:
+            continue
+        body = tree.body[0].body if tree.body and isinstance(tree.body[0], ast.ClassDef) else []
+        comments = {tok.start[0]: tok.string.lstrip("#").strip()
+                    for tok in tokenize.generate_tokens(io.StringIO(source).readline) if tok.type == tokenize.COMMENT}
+        for i, node in enumerate(body):
+            if not (isinstance(node, ast.AnnAssign) and isinstance(node.target, ast.Name)):
+                continue
+            following = body[i + 1] if i + 1 < len(body) else None
+            text = ""
+            if isinstance(following, ast.Expr) and isinstance(getattr(following, "value", None), ast.Constant) \
+                    and isinstance(following.value.value, str):
+                text = " ".join(following.value.value.strip().split("\n\n")[0].split()).rstrip(".")
+            text = text or comments.get(node.end_lineno, "")
+            if text:
+                out[node.target.id] = text
+    return out

@@ -5,10 +5,16 @@ Everything is evaluated with the problem's own functions and the ground-truth pa
 - ``cost``: the integral of L + sum_j w_j L_j along the plant (as the plant integrates it) plus
   dt sum_c P_c max(0, -g_c)^2 at each sample, i.e. eq. (10) over the run with the slack at its
   smallest feasible value u = max(0, d - distance); open loop adds the terminal cost.
-- ``max_violation`` / ``integral_violation``: of all path constraints g >= 0, max over sample
-  times and components of max(0, -g), and its integral (sum over components and intervals of dt
-  max(0, -g)). For the NSB problems the unit is metres (metre-seconds). In open loop the
-  terminal constraints g_T(x(T)) >= 0 count towards ``max_violation`` too.
+- ``max_violation``: the largest violation of any constraint of the problem, in the unit of that
+  constraint: path constraints g(x, u, p, t) >= 0, hard and soft (max(0, -g) at every sample
+  time), the state bounds (max(0, x_lb - x, x - x_ub) at every sample time), the control bounds
+  (per interval), and in open loop the terminal constraints g_T(x(T)) >= 0 on the final state
+  (in closed loop every solve's horizon ends beyond the run, so they do not apply).
+  ``worst_constraint`` names where it is (``safe_distance[1]``, ``x_ub[velocity_mps]``,
+  ``u_lb[heat]``, ``terminal:x_final[0]``; empty when nothing is violated).
+- ``integral_violation``: the same violations integrated over the run, dt times their sum over
+  components and intervals (the terminal ones excluded). For the NSB problems the unit is metres
+  (metre-seconds).
 - ``min_distance``: minimum of the problem's ``distance`` output (metres) where it has one.
 - ``switches``: changes of the applied mode, over all groups; ``switches_per_agent`` per group.
 - ``mean_step_ms`` / ``max_step_ms``: time of one sampling instant (all agents together).
@@ -57,25 +63,71 @@ def trajectory_cost(problem: Problem, traj: Trajectory, soft: np.ndarray) -> flo
     return cost
 
 
-def metrics(problem: Problem, traj: Trajectory) -> dict:
-    """The metric columns of one results row."""
-    soft, hard = _constraint_values(problem, traj)
-    violation = np.maximum(0.0, -np.hstack([soft, hard])) + 0.0  # + 0.0: no -0.0
-    terminal = np.zeros(0)
+def _labels(name: str, rows: int) -> list[str]:
+    return [name] if rows == 1 else [f"{name}[{i}]" for i in range(rows)]
+
+
+def violations(problem: Problem, traj: Trajectory, values: tuple[np.ndarray, np.ndarray] | None = None
+               ) -> tuple[np.ndarray, list[str], np.ndarray, list[str]]:
+    """Every constraint's violation along the run: per sample time (n + 1 rows; control bounds
+    per interval, repeated at the last sample) one column per constraint row, with its label;
+    and the terminal constraints' violations (open loop) with theirs. All are >= 0. ``values``:
+    the soft and hard path-constraint values if already evaluated."""
+    soft, hard = values if values is not None else _constraint_values(problem, traj)
+    columns, labels = [], []
+    for kind, values in ((True, soft), (False, hard)):
+        start = 0
+        for con in [c for c in problem.path_constraints if c.soft == kind]:
+            rows = con.expr.numel()
+            columns.append(np.maximum(0.0, -values[:, start:start + rows]))
+            labels += _labels(con.name, rows)
+            start += rows
+    x = traj.x
+    for side, excess in (("x_lb", problem.x_lb - x), ("x_ub", x - problem.x_ub)):
+        bounded = np.isfinite(problem.x_lb if side == "x_lb" else problem.x_ub)
+        columns.append(np.maximum(0.0, excess[:, bounded]))
+        labels += [f"{side}[{name}]" for name, b in zip(problem.state_names, bounded) if b]
+    u = traj.node_controls(problem)
+    for side, excess in (("u_lb", problem.u_lb - u), ("u_ub", u - problem.u_ub)):
+        bounded = np.isfinite(problem.u_lb if side == "u_lb" else problem.u_ub)
+        columns.append(np.maximum(0.0, excess[:, bounded]))
+        labels += [f"{side}[{name}]" for name, b in zip(problem.control_names, bounded) if b]
+    path = np.hstack([c.reshape(len(traj.t_s), -1) for c in columns]) + 0.0  # + 0.0: no -0.0
+    terminal, terminal_labels = np.zeros(0), []
     if traj.mode == "open_loop" and problem.terminal_constraints:  # the OCP's own end, not the run's
         g_t = np.asarray(problem.terminal_constraint_function(traj.x[-1], traj.p_true[-1], traj.t_s[-1])).ravel()
         terminal = np.maximum(0.0, -g_t) + 0.0
+        terminal_labels = [f"terminal:{label}" for con in problem.terminal_constraints
+                           for label in _labels(con.name, con.expr.numel())]
+    return path, labels, terminal, terminal_labels
+
+
+def worst(path: np.ndarray, labels: list[str], terminal: np.ndarray, terminal_labels: list[str]) -> tuple[float, str]:
+    """The largest violation and the label of the constraint it belongs to ("" when none)."""
+    values = np.concatenate([path.max(axis=0) if path.size else np.zeros(0), terminal])
+    if not values.size or values.max() <= 0.0:
+        return 0.0, ""
+    k = int(np.argmax(values))
+    return float(values[k]), [*labels, *terminal_labels][k]
+
+
+def metrics(problem: Problem, traj: Trajectory) -> dict:
+    """The metric columns of one results row."""
+    values = _constraint_values(problem, traj)
+    path, labels, terminal, terminal_labels = violations(problem, traj, values)
+    max_violation, worst_constraint = worst(path, labels, terminal, terminal_labels)
     dt = problem.dt_s
     per_agent = switch_counts(problem, traj.w)
     outputs = evaluate_outputs(problem, traj) if "distance" in problem.outputs else {}
     step_ms = traj.step_ms
     finite_eta = traj.eta[np.isfinite(traj.eta)]
     row = {
-        "cost": trajectory_cost(problem, traj, soft),
+        "cost": trajectory_cost(problem, traj, values[0]),
         "switches": int(sum(per_agent)),
         "switches_per_agent": json.dumps(per_agent),
-        "max_violation": float(max(violation.max(initial=0.0), terminal.max(initial=0.0))),
-        "integral_violation": float(dt * violation[:-1].sum()) if violation.size else 0.0,
+        "max_violation": max_violation,
+        "worst_constraint": worst_constraint,
+        "integral_violation": float(dt * path[:-1].sum()) if path.size else 0.0,
         "min_distance": float(outputs["distance"].min()) if outputs else float("nan"),
         "eta": float(finite_eta.max()) if finite_eta.size else float("nan"),
         "mean_step_ms": float(step_ms.mean()) if step_ms.size else float("nan"),

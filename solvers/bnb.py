@@ -35,12 +35,12 @@ INTEGRALITY_TOL = 1e-6
 class BnbOptions:
     """Limits (nodes = NLP solves, seconds), relative optimality gap, and the NLP discretisation."""
 
-    max_nodes: int = 2000
-    time_limit_s: float = 60.0
-    gap: float = 1e-6
-    integrator: str = ""
-    substeps: int = 0
-    max_iter: int = 3000
+    max_nodes: int = 2000         # NLP solves per branch-and-bound
+    time_limit_s: float = 60.0    # wall-clock limit of one branch-and-bound (status limit when reached)
+    gap: float = 1e-6             # relative optimality gap at which it stops
+    integrator: str = ""          # euler or rk4 ("": the problem's own)
+    substeps: int = 0             # integrator steps per interval (0: the problem's own)
+    max_iter: int = 3000          # Ipopt iterations per node
     tol: float = 1e-8
     """Ipopt's tolerance at every node (problems with tiny objectives, e.g. Fuller's ~1e-5, need less)."""
 

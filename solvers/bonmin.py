@@ -22,10 +22,10 @@ ALGORITHMS = ("B-BB", "B-OA", "B-QG", "B-Hyb", "B-Ecp", "B-iFP")
 class BonminOptions:
     """Bonmin's algorithm and time limit, and the NLP discretisation."""
 
-    algorithm: str = "B-BB"
-    time_limit_s: float = 60.0
-    integrator: str = ""
-    substeps: int = 0
+    algorithm: str = "B-BB"       # Bonmin's algorithm (B-BB: NLP branch-and-bound)
+    time_limit_s: float = 60.0    # Bonmin's time limit per solve (s)
+    integrator: str = ""          # euler or rk4 ("": the problem's own)
+    substeps: int = 0             # integrator steps per interval (0: the problem's own)
 
     def __post_init__(self) -> None:
         if self.algorithm not in ALGORITHMS:

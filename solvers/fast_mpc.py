@@ -28,7 +28,7 @@ from __future__ import annotations
 
 import warnings
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -40,8 +40,9 @@ from . import jit as jit_c
 from .base import SolverError
 from .jit import jit_mode
 from .nlp import NlpResult, RelaxedNlp
+from .nlp_choice import Trial, clearly_fatrop, decide, run_trial
 
-NLP_SOLVERS = ("ipopt", "fatrop")
+NLP_SOLVERS = ("auto", "ipopt", "fatrop")
 WARM_STARTS = ("shift", "previous", "none")
 COLD_STARTS = ("rollout", "hold")
 WARM_BOUND_PUSH = 1e-8
@@ -134,34 +135,52 @@ class WarmStartedNlp:
     """One relaxed NLP solved at every sample from the last solution (``reset`` forgets it)."""
 
     def __init__(self, problem: Problem, settings: NlpSettings):
-        self.settings = settings
         self.nlp = RelaxedNlp(problem, settings.integrator or None, settings.substeps or None, solver=None)
         self.jit_compiled = False
         """True once :meth:`use_libraries` loaded the solvers from compiled C."""
+        self.choice = ""
+        """Which NLP solver ``nlp=auto`` chose, and why (empty unless auto; :mod:`solvers.nlp_choice`)."""
+        self._library, self._made, self._last = None, {}, None
+        if settings.cold_start == "rollout":
+            self.nlp.build_rollout()  # here, not in the first sample
+        if settings.solver == "auto":
+            solver, self.choice = self._choose(settings)
+            settings = replace(settings, solver=solver)
         try:
-            self._create_solvers(None)
-        except RuntimeError as exc:  # fatrop's structure detection refuses a row coupling two stages
+            self.use_settings(settings)
+        except RuntimeError:  # fatrop's structure detection refuses a row coupling two stages
             if settings.solver != "fatrop":
                 raise
             raise SolverError(f"nlp=fatrop: the NLP of {problem.scenario!r} is not stage-wise as fatrop needs it "
-                              "(a constraint couples two stages, e.g. a last-node constraint on the controls); "
-                              "use nlp=ipopt") from None
-        if settings.cold_start == "rollout":
-            self.nlp.build_rollout()  # here, not in the first sample
-        self._last: NlpResult | None = None
+                              f"({NOT_STAGE_WISE}); use nlp=ipopt or nlp=auto") from None
+
+    def _choose(self, settings: NlpSettings) -> tuple[str, str]:
+        """``nlp=auto``: both solvers' measured warm-ups, then :func:`solvers.nlp_choice.decide`."""
+        try:
+            fatrop = run_trial(self, replace(settings, solver="fatrop"))
+        except RuntimeError:  # fatrop's structure detection
+            fatrop = Trial("fatrop", stalled=f"cannot run it: the NLP is not stage-wise ({NOT_STAGE_WISE})")
+        ipopt = None if clearly_fatrop(fatrop) else run_trial(self, replace(settings, solver="ipopt"))
+        self.reset()
+        return decide(fatrop, ipopt)
+
+    def use_settings(self, settings: NlpSettings) -> None:
+        """Solve with ``settings`` from now on (its cold solver is made now, the others on first use)."""
+        self.settings = settings
+        self.cold = self._solver("cold")
+        self.nlp.solver = self.cold
 
     def _create_solvers(self, library) -> None:
         """Use ``library`` (compiled C, or None: interpreted) for the solvers of :data:`STARTS`: the
         cold one now (it is the code source of jit and where fatrop checks the structure), the
         others on first use (warm_up, at compile time), so that a compile to C builds no
         interpreted solver it then throws away. One nlpsol per distinct set of options."""
-        self._library, self._made = library, {}
-        self.cold = self._solver("cold")
-        self.nlp.solver = self.cold
+        self._library = library
+        self.use_settings(self.settings)
 
     def _solver(self, start: str):
         options = solver_options(self.settings, start)
-        key = repr(options)
+        key = (str(self._library), repr(options))
         if key not in self._made:
             self._made[key] = self.nlp.create_solver(self.settings.solver, options, self._library)
         return self._made[key]
@@ -249,6 +268,14 @@ class WarmStartedNlp:
         best.iterations = spent
         return best
 
+    def solve_cold(self, x0: np.ndarray, t0_s: float, p: np.ndarray) -> NlpResult:
+        """One cold-started solve with the cold solver (no warm start kept)."""
+        return self._solve_cold(x0, t0_s, p)
+
+    def solve_warm(self, x0: np.ndarray, t0_s: float, p: np.ndarray, last: NlpResult) -> NlpResult:
+        """One solve warm-started from ``last`` (shifted as the settings say), with the warm solver."""
+        return self._solve_warm(x0, t0_s, p, last)
+
     def _solve_cold(self, x0: np.ndarray, t0_s: float, p: np.ndarray, solver=None) -> NlpResult:
         self.nlp.solver = solver or self.cold
         return self.nlp.solve(x0, t0_s, p, guess=self.cold_guess(x0, t0_s, p))
@@ -265,6 +292,14 @@ class WarmStartedNlp:
         if settings.warm_duals:
             lam_x, lam_g = nlp.shift_duals(last.lam_x, last.lam_g) if shift else (last.lam_x, last.lam_g)
         return nlp.solve(x0, t0_s, p, guess=guess, lam_x=lam_x, lam_g=lam_g)
+
+
+NOT_STAGE_WISE = "a constraint couples two stages, e.g. a last-node constraint on the controls"
+
+
+def part_settings(part) -> NlpSettings:
+    """The settings a part solves with (``nlp=auto`` resolved); an RTI part's converged solver's."""
+    return getattr(part, "converged", part).settings
 
 
 def better(a: NlpResult, b: NlpResult) -> bool:
@@ -309,7 +344,15 @@ class MpcNlp:
                 self.subproblems = subs
             self.centralized_reason = reason or ("" if subs is not None and len(subs) > 1 else "a single agent")
         problems = [s.problem for s in self.subproblems] if self.subproblems else [problem]
-        self.parts = [make(pr, settings) for pr in problems]
+        self.parts = [make(problems[0], settings)]
+        if settings.solver == "auto" and len(problems) > 1:  # measured on the first agent, used for all
+            first = part_settings(self.parts[0])
+            settings = replace(settings, solver=first.solver)
+            note = f"{self.subproblems[0].agent.name}'s measured choice, for every agent"
+        self.parts += [make(pr, settings) for pr in problems[1:]]
+        if len(self.parts) > 1 and getattr(getattr(self.parts[0], "converged", self.parts[0]), "choice", ""):
+            for part in self.parts[1:]:
+                getattr(part, "converged", part).choice = note
         self.jit_note = self._compile_to_c(settings.jit)
         """Why the NLP functions run interpreted ("" when compiled to C)."""
         for part in self.parts:

@@ -28,11 +28,11 @@ class HighsOptions:
     integrator / substeps: the discretisation (empty / 0: the problem's own).
     """
 
-    time_limit_s: float = 60.0
-    gap: float = 1e-6
-    abs_gap: float = 0.0
-    integrator: str = ""
-    substeps: int = 0
+    time_limit_s: float = 60.0    # HiGHS's time limit per solve (s)
+    gap: float = 1e-6             # relative optimality gap (mip_rel_gap)
+    abs_gap: float = 0.0          # absolute optimality gap (mip_abs_gap)
+    integrator: str = ""          # euler or rk4 ("": the problem's own)
+    substeps: int = 0             # integrator steps per interval (0: the problem's own)
 
     def __post_init__(self) -> None:
         if not self.time_limit_s > 0:

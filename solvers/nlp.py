@@ -295,6 +295,12 @@ class RelaxedNlp:
                 out[idx[:-1]] = lam_g[idx[1:]]
         return lam_x, out
 
+    def step(self, x: np.ndarray, w: np.ndarray, u: np.ndarray, p: np.ndarray, t_s: float) -> tuple[np.ndarray, float]:
+        """One interval of the NLP's own integrator from x with modes w and controls u: the next
+        state and the stage-cost integral."""
+        x_next, q = self._phi(x, w, u, p, t_s, self.problem.dt_s)
+        return np.asarray(x_next, float).reshape(-1), float(q)
+
     def build_rollout(self) -> None:
         """Build the Function behind :meth:`rollout_guess` now (at compile time) instead of on first use."""
         if self._rollout is None:

@@ -26,9 +26,9 @@ class CiaOptions(RelaxedNlpOptions):
     """The relaxed-NLP options (Ipopt) plus: method (``bnb`` or ``milp``), max_switches (-1: the problem's
     limit, else mode changes per group over the horizon), cia_time_limit_s per rounding."""
 
-    method: str = "bnb"
-    max_switches: int = -1
-    cia_time_limit_s: float = 10.0
+    method: str = "bnb"           # bnb (dedicated branch-and-bound) or milp (HiGHS)
+    max_switches: int = -1        # mode changes per group over the horizon (-1: the problem's limit)
+    cia_time_limit_s: float = 10.0  # time limit of one rounding (s)
 
     def __post_init__(self) -> None:
         super().__post_init__()

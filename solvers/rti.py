@@ -41,12 +41,13 @@ curve (the modes) keep the QP strictly convex."""
 
 
 def gauss_newton_hessian(nlp_expressions: dict) -> ca.Function:
-    """sqpmethod's ``hess_lag`` replaced by lam_f * Hessian(f) + GN_REGULARIZATION * I (upper triangle)."""
+    """sqpmethod's ``hess_lag`` replaced by lam_f * Hessian(f) + GN_REGULARIZATION * I (the whole symmetric
+    matrix: sqpmethod checks that its sparsity is symmetric, which an upper triangle is only for diagonal ones)."""
     z, p, f, g = (nlp_expressions[k] for k in ("x", "p", "f", "g"))
     lam_f, lam_g = ca.SX.sym("lam_f"), ca.SX.sym("lam_g", g.numel())
     hess = lam_f * ca.hessian(f, z)[0] + GN_REGULARIZATION * ca.SX.eye(z.numel())
-    return ca.Function("nlp_hess_l", [z, p, lam_f, lam_g], [ca.triu(hess)],
-                       ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"])
+    return ca.Function("nlp_hess_l", [z, p, lam_f, lam_g], [hess],
+                       ["x", "p", "lam_f", "lam_g"], ["hess_gamma_x_x"])
 
 
 class RtiNlp:

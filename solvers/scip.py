@@ -35,14 +35,14 @@ class ScipOptions:
     the previous plan, shifted one interval, as a start solution.
     """
 
-    time_limit_s: float = 60.0
-    gap: float = 1e-6
-    abs_gap: float = 0.0
-    node_limit: int = 0
-    feastol: float = 1e-6
-    integrator: str = ""
-    substeps: int = 0
-    warm_start: bool = True
+    time_limit_s: float = 60.0    # SCIP's wall-clock limit per solve (s)
+    gap: float = 1e-6             # relative optimality gap (limits/gap)
+    abs_gap: float = 0.0          # absolute optimality gap (limits/absgap)
+    node_limit: int = 0           # branch-and-bound nodes per solve (0: none)
+    feastol: float = 1e-6         # feasibility tolerance (numerics/feastol)
+    integrator: str = ""          # euler or rk4 ("": the problem's own)
+    substeps: int = 0             # integrator steps per interval (0: the problem's own)
+    warm_start: bool = True       # offer the previous plan, shifted one interval, as a start solution
 
     def __post_init__(self) -> None:
         if not self.time_limit_s > 0:
@@ -94,6 +94,7 @@ class ScipSolver(Solver):
     name = "scip"
     Options = ScipOptions
     summary = "MINLP (multiple shooting, modes binary), global optimum by SCIP via a Pyomo model generated from CasADi"
+    install_hint = "pip install 'miocp-bench[scip]' (PySCIPOpt)"
     capabilities = Capabilities(continuous_controls=True, warm_start=True)
 
     @classmethod

@@ -29,7 +29,7 @@ import numpy as np
 from formulations.problem import Problem
 
 from .base import Capabilities, Compiled, Solution, Solver, SolverError, check_integrator_option
-from .fast_mpc import WARM_STARTS, MpcNlp, NlpSettings
+from .fast_mpc import WARM_STARTS, MpcNlp, NlpSettings, part_settings
 from .jit import jit_mode
 from .nlp import RelaxedNlp
 from .rounding import rounding_error, sur
@@ -48,12 +48,12 @@ class RelaxedNlpOptions:
     reaches the time limit has status ``timeout``.
     """
 
-    integrator: str = ""
-    substeps: int = 0
-    warm_start: str = "shift"
-    max_iter: int = 3000
-    tol: float = 1e-8
-    time_limit_s: float = 60.0
+    integrator: str = ""          # euler or rk4 ("": the problem's own)
+    substeps: int = 0             # integrator steps per interval (0: the problem's own)
+    warm_start: str = "shift"     # shift the last solution one interval, reuse it (previous), or none
+    max_iter: int = 3000          # NLP iterations per solve
+    tol: float = 1e-8             # NLP convergence tolerance
+    time_limit_s: float = 60.0    # Ipopt's wall-time limit per solve (status timeout when reached)
 
     def __post_init__(self) -> None:
         check_integrator_option(self.integrator)
@@ -68,7 +68,9 @@ class SurOptions(RelaxedNlpOptions):
     """Options of ``sur``: those of :class:`RelaxedNlpOptions`, plus (see :mod:`solvers.fast_mpc`)
 
     - preset: ``fast`` or ``paper``; fills every option below, and warm_start, that you do not give;
-    - nlp: ``fatrop`` or ``ipopt``; decompose: one NLP per agent when the problem separates;
+    - nlp: ``auto`` (fatrop, or Ipopt where fatrop stalls at x0: see
+      :func:`~solvers.fast_mpc.choose_nlp_solver`), ``fatrop`` or ``ipopt``; decompose: one NLP
+      per agent when the problem separates;
     - mu_init: initial barrier of warm-started solves (0: the solver's default, primal-only warm start);
     - warm_tol: tolerance of warm-started solves (0: tol; cold and open-loop solves meet tol);
     - cold_race_iter: a warm-started solve not converged within this many iterations is stopped
@@ -81,16 +83,16 @@ class SurOptions(RelaxedNlpOptions):
     time_limit_s applies to Ipopt only (fatrop has no time limit).
     """
 
-    preset: str = "fast"
-    nlp: str = "fatrop"
-    decompose: bool = True
-    mu_init: float = 1e-6
-    warm_tol: float = 1e-5
-    cold_race_iter: int = 15
-    cold_start: str = "rollout"
-    jit: bool | str = "auto"
-    rti: bool = False
-    qpsol: str = "osqp"
+    preset: str = "fast"          # fast, or paper (the paper-faithful baseline); sets the options you do not give
+    nlp: str = "auto"             # auto (fatrop, Ipopt where fatrop stalls), fatrop or ipopt
+    decompose: bool = True        # one NLP per agent when the problem separates
+    mu_init: float = 1e-6         # initial barrier of warm-started solves (0: the solver's default)
+    warm_tol: float = 1e-5        # tolerance of warm-started solves (0: tol)
+    cold_race_iter: int = 15      # a warm solve not converged in this many iterations races a cold start (0: never)
+    cold_start: str = "rollout"   # rollout (dynamics simulated from x0) or hold (x at x0)
+    jit: bool | str = "auto"      # NLP functions compiled to C: auto (when small enough), on or off
+    rti: bool = False             # one SQP step per sample instead of a converged solve
+    qpsol: str = "osqp"           # QP solver of the RTI step: osqp, qpoases, qrqp or proxqp
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -165,6 +167,7 @@ class SurCompiled(Compiled):
         self.options = options
         self.mpc = MpcNlp(problem, options.settings(), decompose=options.decompose,
                           part_factory=self._rti_part if options.rti else None)
+        self._choice = self.nlp_choice
         round_plan(problem, np.ones((problem.n_intervals, problem.nw)))  # SUR's compiled kernel loads now
 
     def _rti_part(self, problem: Problem, settings: NlpSettings):
@@ -180,10 +183,24 @@ class SurCompiled(Compiled):
     def reset(self) -> None:
         self.mpc.reset()
 
+    @property
+    def nlp_solver(self) -> str:
+        """The NLP solver of the parts (``fatrop``, ``ipopt``, or both joined by ``+``), or ``rti``."""
+        if self.options.rti:
+            return "rti"
+        return "+".join(dict.fromkeys(part_settings(part).solver for part in self.mpc.parts))
+
+    @property
+    def nlp_choice(self) -> str:
+        """Why ``nlp=auto`` chose what it chose ("" when the NLP solver was given)."""
+        return getattr(getattr(self.mpc.parts[0], "converged", self.mpc.parts[0]), "choice", "")
+
     def solve(self, x0: np.ndarray, t0_s: float, p: np.ndarray) -> Solution:
         res = self.mpc.solve(x0, t0_s, p)
-        solver = "rti" if self.options.rti else self.options.nlp
-        extra = {"nlp_iterations": res.iterations}
+        solver = self.nlp_solver
+        extra = {"nlp_iterations": res.iterations, "nlp": solver}
+        if self._choice:
+            extra["nlp_choice"] = self._choice
         if not np.isfinite(res.w).all():
             return Solution("error", np.full_like(res.w, np.nan), res.u, iterations=res.iterations, extra=extra,
                             message=f"{solver}: {res.return_status}, non-finite iterate")
@@ -219,6 +236,18 @@ class SurSolver(Solver):
         if preset != SurOptions.preset:
             changed["preset"] = preset
         return json.dumps(changed, sort_keys=True, default=str)
+
+    @classmethod
+    def explain_defaults(cls, problem: Problem) -> str:
+        """How the default options solve ``problem`` (``miocp-bench show``): one NLP per agent or
+        centralized, and which NLP solver ``nlp=auto`` measures for it, and why. The NLP functions
+        stay interpreted here (the choice is measured interpreted anyway)."""
+        if problem.nu:
+            return "declines it (continuous controls: use cia)"
+        compiled = cls(jit="off").compile(problem)
+        mpc = compiled.mpc
+        layout = f"one NLP per agent ({len(mpc.parts)})" if mpc.decomposed else f"one NLP for the whole problem ({mpc.centralized_reason})"
+        return f"{layout}, nlp = {compiled.nlp_solver}; {compiled.nlp_choice}"
 
     def compile(self, problem: Problem) -> Compiled:
         if problem.nu:

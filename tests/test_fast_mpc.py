@@ -228,7 +228,7 @@ def test_presets_fill_only_the_options_not_given():
     assert json.loads(mixed.options_json()) == {"preset": "paper", "nlp": "fatrop", "warm_start": "shift"}
     assert json.loads(solvers.get("sur")(rti=True).options_json()) == {"rti": True}
     fast = solvers.get("sur")()
-    assert (fast.options.nlp, fast.options.decompose, fast.options.warm_start) == ("fatrop", True, "shift")
+    assert (fast.options.nlp, fast.options.decompose, fast.options.warm_start) == ("auto", True, "shift")
     assert fast.options_json() == "{}"
     with pytest.raises(SolverError, match="preset"):
         solvers.get("sur")(preset="turbo")
@@ -451,6 +451,17 @@ def test_rti_takes_one_step_per_agent_after_the_first_sample():
     _, run = _short_run("sur[rti=true]")
     iterations = [s["nlp_iterations"] for s in run.extra["steps"]]
     assert iterations[0] > 3 and set(iterations[1:]) == {3}  # a converged start, then one QP per robot
+
+
+def test_rti_runs_where_the_objective_hessian_is_not_diagonal():
+    """Egerstedt's stage cost, integrated by RK4 over an interval, couples the states and modes of the
+    interval: the Gauss-Newton Hessian has off-diagonal entries, which
+    sqpmethod takes only as a whole symmetric matrix (an upper triangle failed at compile time)."""
+    problem = formulations.build("egerstedt", n_intervals=20)
+    rti = closed_loop(problem, solvers.get("sur")(rti=True).compile(problem), t_final_s=10 * problem.dt_s)
+    exact = closed_loop(problem, solvers.get("sur")().compile(problem), t_final_s=10 * problem.dt_s)
+    assert set(rti.step_status) == {"ok"}
+    assert metrics(problem, rti)["cost"] == pytest.approx(metrics(problem, exact)["cost"], rel=1e-3)
 
 
 @pytest.mark.parametrize("scenario", ["nsb_static", "nsb_dynamic"])

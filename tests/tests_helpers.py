@@ -62,3 +62,21 @@ def bench_info(problem: Problem, traj) -> dict:
     row = metrics(problem, traj)
     return {"cost": row["cost"], "switches": row["switches"], "max_violation": row["max_violation"],
             "status": worst_status(traj.step_status), "eta": row["eta"], "n_steps": row["n_steps"]}
+
+
+DEFAULTS_TIMES: dict[str, dict[str, float]] = {}
+"""test_bench_defaults: per benchmark group (scenario and mode), each configuration's time in ms
+(one open-loop solve, or a closed loop's mean step), for the summary of the default's ratio."""
+
+
+def defaults_summary(times: dict[str, dict[str, float]], default: str = "sur") -> list[str]:
+    """Per group, the default's time over the fastest configuration's, and which one that is."""
+    lines = []
+    for group, by_config in sorted(times.items()):
+        if default not in by_config:
+            continue
+        fastest = min(by_config, key=by_config.get)
+        ratio = by_config[default] / by_config[fastest]
+        lines.append(f"{group:42s} default {by_config[default]:9.2f} ms  fastest {fastest:26s} "
+                     f"{by_config[fastest]:9.2f} ms  ratio {ratio:5.2f}{'  > 1.5' if ratio > 1.5 else ''}")
+    return lines

@@ -21,3 +21,14 @@ def static_problem():
 def enabled(request) -> bool:
     """True when benchmarks really measure (--benchmark-enable): heavy variants run only then."""
     return bool(request.config.getoption("benchmark_enable")) or not request.config.getoption("benchmark_disable")
+
+
+def pytest_terminal_summary(terminalreporter, exitstatus, config):
+    """After test_bench_defaults: the default sur's time over the fastest configuration's, per group."""
+    from tests_helpers import DEFAULTS_TIMES, defaults_summary
+
+    lines = defaults_summary(DEFAULTS_TIMES)
+    if lines:
+        terminalreporter.section("sur defaults: time of the default / fastest configuration")
+        for line in lines:
+            terminalreporter.write_line(line)

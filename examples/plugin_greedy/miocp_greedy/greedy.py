@@ -28,10 +28,10 @@ class GreedyOptions:
     substeps: the discretisation ("" / 0: the problem's own); rollout: plan every interval of the
     horizon greedily (False: hold the first choice, N times cheaper, enough for closed loop)."""
 
-    lookahead: int = 2
-    integrator: str = ""
-    substeps: int = 0
-    rollout: bool = True
+    lookahead: int = 2            # intervals each candidate mode is held for (>= 1)
+    integrator: str = ""          # euler or rk4 ("": the problem's own)
+    substeps: int = 0             # integrator steps per interval (0: the problem's own)
+    rollout: bool = True          # plan every interval greedily (false: hold the first choice)
 
     def __post_init__(self) -> None:
         if self.lookahead < 1 or self.substeps < 0:

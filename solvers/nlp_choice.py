@@ -1,0 +1,159 @@
+"""``nlp=auto``: fatrop or Ipopt for a relaxed NLP, chosen at compile time by a measured warm-up.
+
+Fatrop and Ipopt run the same filter interior-point method; where fatrop does well it takes the
+same iterations as Ipopt at a lower cost each (its Riccati recursion exploits the stages; on the
+paper's robots 2-2.5 times cheaper per iteration). It does badly in two situations, both seen in
+the library:
+
+- the reduced Hessian is singular in the relaxed modes (singular arcs, or a mode that is a mix of
+  others, as coast = (accelerate + brake) / 2): fatrop's inertia correction keeps regularizing
+  and the steps stay tiny (egerstedt: 379 iterations at x0 against Ipopt's 18; a switched double
+  integrator: 3000, not converged, against 17);
+- every iteration is dominated by evaluating the NLP functions (fine integration grids, long
+  horizons: Lotka-Volterra's 12 000 Euler steps, the F-8), where fatrop's cheaper linear algebra
+  buys nothing and its warm-started solves take more iterations than Ipopt's (from its own
+  solution fatrop takes 1 iteration, Ipopt 0; in Lotka-Volterra's closed loop 4.0 against 2.3
+  on average); centralized h = 3 NSB problems have warm-started solves that fatrop needs 5-10
+  times more iterations for.
+
+So the choice is measured, on the solves a closed loop does: a cold solve at x0, then
+``WARMUP_SAMPLES`` warm-started solves, each from the state the NLP's own integrator reaches
+with the first interval's rounded modes (a closed loop's disturbance), each timed as the best of
+``WARMUP_REPEATS``. Both solvers run it with the solvers they would use (nothing is built twice:
+the loser's two solvers are the only extra cost of compiling), Ipopt only when fatrop's warm-up
+leaves it something to win (:func:`clearly_fatrop`). An agent-separable problem is measured on
+its first agent, and the choice used for every agent. The estimate of a closed-loop run
+is the cold solve plus the mean warm-started solve for each further sample of the problem's
+run. Ipopt is chosen when fatrop fails at x0 or needs more than ``AUTO_FATROP_BUDGET``
+iterations there and Ipopt does not; when fatrop's iterations are not clearly cheaper (its cold
+solve's time per iteration above ``IPOPT_MARGIN`` of Ipopt's: then Ipopt's better warm starts
+decide, and its cold solve is at most 1 / IPOPT_MARGIN times slower); or when Ipopt's estimate
+is below ``IPOPT_MARGIN`` of fatrop's. Otherwise fatrop. The margin keeps the default where the two are close (either is
+then within 18 % of the other), so that timing noise rarely changes the choice. The choice and
+its numbers are recorded in every step of the trajectory (``solver_nlp``, ``solver_nlp_choice``)
+and shown by ``miocp-bench show``.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field, replace
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+if TYPE_CHECKING:  # the part types import this module
+    from .fast_mpc import NlpSettings, WarmStartedNlp
+    from .nlp import NlpResult
+
+AUTO_FATROP_BUDGET = 100
+"""A solver needing more iterations than this at x0 has stalled there."""
+WARMUP_SAMPLES = 5
+"""Warm-started solves after the cold one."""
+WARMUP_REPEATS = 2
+"""Each warm-started solve of the warm-up is timed as the best of this many (same inputs, same result)."""
+IPOPT_MARGIN = 0.85
+"""Ipopt is chosen when its closed-loop estimate is below this fraction of fatrop's, or when
+fatrop's iterations of the cold solve cost more than this fraction of Ipopt's."""
+
+
+@dataclass
+class Trial:
+    """One solver's warm-up: statuses, iterations and times of the cold solve and the warm ones."""
+
+    solver: str
+    iterations: list[int] = field(default_factory=list)
+    times_ms: list[float] = field(default_factory=list)
+    samples: int = 1
+    """Samples of the problem's closed-loop run (what the estimate extrapolates to)."""
+    stalled: str = ""
+    """Why the solver is unusable here ("" if it is not): not stage-wise, no convergence at x0."""
+
+    @property
+    def estimate_ms(self) -> float:
+        """A closed-loop run's solve time: the cold solve, then the mean warm solve per sample."""
+        warm = self.times_ms[1:]
+        return self.times_ms[0] + (self.samples - 1) * (float(np.mean(warm)) if warm else self.times_ms[0])
+
+    @property
+    def ms_per_iteration(self) -> float:
+        """Time per iteration of the cold solve (many iterations: a steady measure of their cost)."""
+        return self.times_ms[0] / max(self.iterations[0], 1)
+
+    def summary(self) -> str:
+        warm = self.times_ms[1:]
+        its = "+".join(str(i) for i in self.iterations)
+        mean = f", warm {np.mean(warm):.2f} ms each" if warm else ""
+        return f"cold {self.times_ms[0]:.1f} ms{mean} ({its} iterations)"
+
+
+def _timed(solve, repeats: int = 1) -> tuple[NlpResult, float]:
+    best_ms, result = np.inf, None
+    for _ in range(repeats):
+        start = time.perf_counter()
+        result = solve()
+        best_ms = min(best_ms, 1e3 * (time.perf_counter() - start))
+    return result, best_ms
+
+
+def _disturbed_state(part: WarmStartedNlp, res: NlpResult, t_s: float, p: np.ndarray) -> np.ndarray:
+    """The state after one interval with the first interval's modes rounded (argmax per group),
+    by the NLP's own integrator: what a closed loop's next sample starts from."""
+    pr = part.nlp.problem
+    w = np.zeros(pr.nw)
+    for sl in pr.group_slices:
+        w[sl.start + int(np.argmax(res.w[0, sl]))] = 1.0
+    return part.nlp.step(res.x[0], w, res.u[0], p, t_s)[0]
+
+
+def run_trial(part: WarmStartedNlp, settings: NlpSettings) -> Trial:
+    """The warm-up of one solver (``settings.solver``) on ``part``, with the solvers it would use."""
+    pr = part.nlp.problem
+    trial = Trial(settings.solver, samples=max(1, int(round((pr.t_final_s or pr.horizon_s) / pr.dt_s))))
+    part.use_settings(settings)
+    x, p = pr.x0.copy(), pr.p_default
+    res, ms = _timed(lambda: part.solve_cold(x, 0.0, p), WARMUP_REPEATS)
+    trial.iterations.append(res.iterations)
+    trial.times_ms.append(ms)
+    if res.status != "ok" or res.iterations > AUTO_FATROP_BUDGET:
+        trial.stalled = f"needed {res.iterations} iterations at x0 ({res.return_status})"
+        return trial
+    for k in range(1, WARMUP_SAMPLES + 1):
+        x = _disturbed_state(part, res, (k - 1) * pr.dt_s, p)
+        last = res
+        res, ms = _timed(lambda: part.solve_warm(x, k * pr.dt_s, p, last), WARMUP_REPEATS)
+        trial.iterations.append(res.iterations)
+        trial.times_ms.append(ms)
+        if not np.isfinite(res.primal).all():
+            trial.stalled = f"gave a non-finite warm-started solve ({res.return_status})"
+            return trial
+    return trial
+
+
+def clearly_fatrop(fatrop: Trial) -> bool:
+    """Fatrop's warm-up leaves Ipopt nothing to win: converged at x0, and every warm-started solve
+    in one iteration (Ipopt needs at least one from a disturbed start, and costs as much or more
+    per iteration). Ipopt's warm-up, and its two solvers, are then not built (fleets of robots)."""
+    return not fatrop.stalled and all(i <= 1 for i in fatrop.iterations[1:])
+
+
+def decide(fatrop: Trial, ipopt: Trial | None) -> tuple[str, str]:
+    """The solver to use and why, from the two warm-ups (see the module docstring); ``ipopt``
+    None: fatrop's alone was clear (:func:`clearly_fatrop`)."""
+    if ipopt is None:
+        return "fatrop", f"fatrop: every warm-started solve of its warm-up in one iteration ({fatrop.summary()})"
+    if fatrop.stalled and not ipopt.stalled:
+        return "ipopt", f"ipopt: fatrop {fatrop.stalled}; Ipopt {ipopt.summary()}"
+    if fatrop.stalled or ipopt.stalled:
+        return "fatrop", f"fatrop: both stalled in the warm-up (fatrop {fatrop.stalled or 'ok'}; " \
+                         f"Ipopt {ipopt.stalled or 'ok'})"
+    per_iteration = fatrop.ms_per_iteration / ipopt.ms_per_iteration
+    if per_iteration > IPOPT_MARGIN and sum(ipopt.iterations[1:]) <= sum(fatrop.iterations[1:]):
+        return "ipopt", f"ipopt: fatrop's iterations cost {per_iteration:.2f} of Ipopt's, and Ipopt's warm starts " \
+                        f"take fewer (Ipopt {ipopt.summary()}; fatrop {fatrop.summary()})"
+    ratio = ipopt.estimate_ms / fatrop.estimate_ms
+    if ratio < IPOPT_MARGIN:
+        return "ipopt", f"ipopt: a closed loop estimated at {ratio:.2f} of fatrop's (Ipopt {ipopt.summary()}; " \
+                        f"fatrop {fatrop.summary()})"
+    return "fatrop", f"fatrop: Ipopt's closed loop estimated at {ratio:.2f} of fatrop's (fatrop {fatrop.summary()}; " \
+                     f"Ipopt {ipopt.summary()})"

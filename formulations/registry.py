@@ -136,9 +136,14 @@ class Scenario:
         return "seed" in self.parameters
 
     def check_options(self, options: Mapping[str, Any]) -> dict[str, Any]:
-        """The options converted to the builder's parameter types; an unknown key or a value that
-        fits no annotated type is a ProblemError naming it."""
+        """The options converted to the builder's parameter types; an unknown key, a missing
+        required one, or a value that fits no annotated type is a ProblemError naming it."""
         known = self.parameters
+        missing = [name for name, p in known.items()
+                   if p.default is inspect.Parameter.empty and name not in options and name != "seed"]
+        if missing:
+            raise ProblemError(f"{missing[0]}: a required option of scenario {self.name} "
+                               f"({self.name}[{missing[0]}=...])")
         out = {}
         for key, value in options.items():
             parameter = known.get(key)

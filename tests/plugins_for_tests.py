@@ -256,3 +256,8 @@ class HintedUnavailableSolver(UnavailableSolver):
 
     name = "hinted_unavailable"
     install_hint = "pip install imaginary-solver"
+
+
+def needs_a_horizon(horizon_s: float, n_intervals: int = 6):
+    """A builder with a required option."""
+    return small_problem(n_intervals, horizon_s=horizon_s)

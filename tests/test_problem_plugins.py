@@ -87,6 +87,13 @@ def test_bad_options_are_problem_errors_naming_the_option(options, message):
         formulations.get(SMALL).build(options)
 
 
+def test_a_required_option_must_be_given():
+    scenario = formulations.get("plugins_for_tests:needs_a_horizon")
+    with pytest.raises(ProblemError, match=r"^horizon_s: a required option of scenario .*\[horizon_s=\.\.\.\]"):
+        scenario.build()
+    assert scenario.build({"horizon_s": "1.2"}).horizon_s == 1.2
+
+
 def test_unknown_scenarios_and_modules_are_usage_errors_listing_the_known_ones():
     with pytest.raises(ProblemError, match="unknown scenario 'nope'.*egerstedt.*module:function"):
         formulations.get("nope")

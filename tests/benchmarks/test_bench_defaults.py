@@ -1,11 +1,16 @@
 """``sur``'s defaults against its other converged configurations, on every library problem and the
 example problem plugin, open and closed loop.
 
-Each (scenario, mode) is one pytest-benchmark group; within it every configuration of
-:data:`CONFIGS` that applies. An open-loop entry times one solve from x0 (reset before each
-round); a closed-loop entry runs the whole closed loop once and reports its mean step. At the end
-of a measured run the terminal summary prints, per group, the default's time over the fastest
-configuration's (the default is meant to be within 1.5 times of it). Measure with::
+One entry per scenario. It compiles every configuration of :data:`CONFIGS` that applies, then
+measures them interleaved, round after round, so that the machine's slow and fast periods fall
+on all of them alike (on the shared 2-core VM one closed loop's mean step varies by up to 50 %
+between two runs of the same configuration): open loop, one solve from x0 per configuration and
+round (``OPEN_LOOP_ROUNDS``); closed loop, the whole run per configuration and round
+(``CLOSED_LOOP_ROUNDS``; a configuration more than twice as slow as the best after a round is
+not run again). Each configuration's time is its best round. extra_info holds them, the
+default's ratio to the fastest per mode, and the default's NLP choice; at the end of a measured
+run the terminal summary prints the ratios (the default is meant to be within 1.5 times of the
+fastest). Measure with::
 
     pytest tests/benchmarks/test_bench_defaults.py --benchmark-enable --benchmark-only
 
@@ -20,6 +25,7 @@ from __future__ import annotations
 
 import time
 
+import numpy as np
 import pytest
 
 import formulations
@@ -58,7 +64,10 @@ SMALL = {
 """The instance each body runs on in the normal test run (benchmarks disabled): a few intervals."""
 CLOSED_LOOP_SMALL_S = {"nsb_static": 0.5, "nsb_dynamic": 0.5, "nsb_encounter": 0.25}
 
-_COMPILED: dict = {}
+OPEN_LOOP_ROUNDS = 5
+CLOSED_LOOP_ROUNDS = 3
+SLOW = 2.0
+"""After a round, a configuration this many times slower than the best is not run again."""
 
 
 def _problem(scenario: str, enabled: bool):
@@ -70,39 +79,58 @@ def _problem(scenario: str, enabled: bool):
     return formulations.build(scenario, **options)
 
 
-def _compiled(scenario: str, config: str, problem, enabled: bool):
-    """The configuration compiled once per (scenario, config) and session; open and closed loop share it."""
-    key = (scenario, config, enabled)
-    if key not in _COMPILED:
-        name, options = solvers.parse_spec(config)
-        start = time.perf_counter()
-        compiled = solvers.create(name, **options).compile(problem)
-        _COMPILED[key] = (compiled, time.perf_counter() - start)
-    return _COMPILED[key]
+def _compile(config: str, problem):
+    name, options = solvers.parse_spec(config)
+    start = time.perf_counter()
+    compiled = solvers.create(name, **options).compile(problem)
+    return compiled, time.perf_counter() - start
 
 
-CASES = [(s, c) for s in SCENARIOS for c in CONFIGS] + [(s, "sur[decompose=false]") for s in SEPARABLE]
+def _interleaved(compiled: dict, run, rounds: int) -> tuple[dict[str, float], dict[str, dict]]:
+    """Each configuration's best time (ms) over ``rounds`` interleaved rounds, and its last run's quality."""
+    times: dict[str, list[float]] = {config: [] for config in compiled}
+    quality: dict[str, dict] = {}
+    for r in range(rounds):
+        best = min((min(t) for t in times.values() if t), default=np.inf)
+        for config, solver in compiled.items():
+            if r and min(times[config]) > SLOW * best:
+                continue
+            time_ms, quality[config] = run(solver)
+            times[config].append(time_ms)
+    return {config: min(t) for config, t in times.items()}, quality
 
 
-@pytest.mark.parametrize("mode", ["open_loop", "closed_loop"])
-@pytest.mark.parametrize("scenario, config", CASES)
-def test_bench_sur_defaults(benchmark, enabled, monkeypatch, scenario, config, mode):
+@pytest.mark.parametrize("scenario", SCENARIOS)
+def test_bench_sur_defaults(benchmark, enabled, monkeypatch, scenario):
     if enabled:  # the defaults users get: jit=auto compiles the NLP functions (cached on disk)
         monkeypatch.delenv("MIOCP_BENCH_JIT", raising=False)
     problem = _problem(scenario, enabled)
     assert (problem.separability() == "" and problem.n_groups > 1) == (scenario in SEPARABLE), scenario
-    benchmark.group = f"{scenario} {mode}"
-    compiled, compile_s = _compiled(scenario, config, problem, enabled)
-    if mode == "open_loop":
-        traj = benchmark.pedantic(open_loop, args=(problem, compiled), rounds=5 if enabled else 1, iterations=1)
-        time_ms = 1e3 * benchmark.stats.stats.min if enabled else float(traj.step_ms[0])
-    else:
-        traj = benchmark.pedantic(closed_loop, args=(problem, compiled), rounds=1, iterations=1)
-        time_ms = float(traj.step_ms.mean())
-    info = bench_info(problem, traj)
-    steps = traj.extra["steps"]
-    benchmark.extra_info.update(info, config=config, compile_s=compile_s, time_ms=time_ms,
-                                mean_step_ms=float(traj.step_ms.mean()), max_step_ms=float(traj.step_ms.max()),
-                                nlp=str(steps[0].get("nlp", "")), nlp_choice=str(steps[0].get("nlp_choice", "")))
-    DEFAULTS_TIMES.setdefault(benchmark.group, {})[config] = time_ms
-    assert info["status"] in ("ok", "limit"), (scenario, config, mode, traj.step_message[:3])
+    configs = CONFIGS + (["sur[decompose=false]"] if scenario in SEPARABLE else [])
+    built = {config: _compile(config, problem) for config in configs}
+    compiled = {config: solver for config, (solver, _) in built.items()}
+
+    def one_solve(solver):
+        traj = open_loop(problem, solver)
+        return float(traj.step_ms[0]), bench_info(problem, traj)
+
+    def one_run(solver):
+        traj = closed_loop(problem, solver)
+        return float(traj.step_ms.mean()), bench_info(problem, traj)
+
+    def measure():
+        return {"open_loop": _interleaved(compiled, one_solve, OPEN_LOOP_ROUNDS if enabled else 1),
+                "closed_loop": _interleaved(compiled, one_run, CLOSED_LOOP_ROUNDS if enabled else 1)}
+
+    results = benchmark.pedantic(measure, rounds=1, iterations=1)
+    default = compiled["sur"]
+    benchmark.extra_info.update(scenario=scenario, nlp=default.nlp_solver, nlp_choice=default.nlp_choice,
+                                compile_s={config: c for config, (_, c) in built.items()})
+    for mode, (times, quality) in results.items():
+        fastest = min(times, key=times.get)
+        DEFAULTS_TIMES[f"{scenario} {mode}"] = times
+        benchmark.extra_info[mode] = {"ms": times, "fastest": fastest, "ratio": times["sur"] / times[fastest],
+                                      "cost": {c: q["cost"] for c, q in quality.items()},
+                                      "status": {c: q["status"] for c, q in quality.items()}}
+        for config, info in quality.items():
+            assert info["status"] in ("ok", "limit"), (scenario, config, mode)

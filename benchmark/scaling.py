@@ -1,4 +1,4 @@
-"""Step time of the MPC supervisor against the number of robots and the horizon (issue 7).
+"""Step time of the MPC supervisor against the number of robots and the horizon.
 
 ``python -m benchmark.scaling --out docs/`` runs closed loops of ``nsb_crossing_<n>`` (n robots
 crossing a field through static and moving obstacles, :mod:`formulations.nsb_extended`) for

@@ -13,7 +13,7 @@ A task has an ``activation`` expression (1 = active, 0 = inactive): an inactive 
 velocity and an identity null-space projector, so it neither acts nor restricts lower tasks. The
 obstacle-avoidance task uses it for "no obstacle sensed".
 
-Beyond the paper's two tasks (issue 8): the centroid task (the group's mean position follows a
+Beyond the paper's two tasks: the centroid task (the group's mean position follows a
 reference), the rigid formation task (positions relative to the centroid, Antonelli, Arrichiello,
 Chiaverini 2009) and inter-robot collision avoidance. With h >= 3 tasks the composition
 ``projection="augmented"`` (v = v_1 + N_1 v_2 + N_12 v_3 + ..., N_1..k the projector onto the null

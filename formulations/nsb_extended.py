@@ -1,4 +1,4 @@
-"""NSB beyond the paper (issue 8): many robots crossing a field, and a formation with h = 3 tasks.
+"""NSB beyond the paper: many robots crossing a field, and a formation with h = 3 tasks.
 
 Two scenario families, built from the NSB core (:mod:`formulations.nsb`) and the paper's problem
 structure (:mod:`formulations.nsb_paper`: per-robot parameters, soft safe distance, eq. 10 cost):

@@ -1,4 +1,4 @@
-"""Fast MPC (issue 7): per-agent decomposition, stage-wise NLP for fatrop, warm starts, presets,
+"""Fast MPC: per-agent decomposition, stage-wise NLP for fatrop, warm starts, presets,
 compiled NLP functions, RTI, and the quality bar against the paper-faithful baseline.
 
 Timings are never asserted here (they live in tests/benchmarks/test_bench_fast_mpc.py); these
@@ -466,7 +466,7 @@ def test_rti_runs_where_the_objective_hessian_is_not_diagonal():
 
 @pytest.mark.parametrize("scenario", ["nsb_static", "nsb_dynamic"])
 def test_fast_mpc_keeps_the_quality_of_the_paper_faithful_baseline(scenario):
-    """Issue 7's quality bar, on full closed-loop runs: the default ``sur`` and its RTI variant cost
+    """The fast configurations' quality bar, on full closed-loop runs: the default ``sur`` and its RTI variant cost
     within 1% of the baseline (one centralized NLP, Ipopt defaults, unshifted warm start) and have
     no more switches and no larger max_violation."""
     problem = formulations.build(scenario)

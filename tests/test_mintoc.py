@@ -1,4 +1,4 @@
-"""The mintOC library (issue 9): published values, discretisation convergence, and SciPy re-simulation.
+"""The mintOC library: published values, discretisation convergence, and SciPy re-simulation.
 
 Independent checks. The right-hand sides below are typed again from the published equations
 (mintOC), in their original form before outer convexification (a chosen inflow, fishing option or

@@ -1,4 +1,4 @@
-"""NSB beyond the paper (issue 8): group tasks, h = 3 composites, the crossing generator and sensors,
+"""NSB beyond the paper: group tasks, h = 3 composites, the crossing generator and sensors,
 the finite-state supervisor, and short closed loops of the new scenarios."""
 
 from __future__ import annotations

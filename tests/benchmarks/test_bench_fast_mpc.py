@@ -1,4 +1,4 @@
-"""Fast MPC (issue 7): whole closed-loop runs of ``sur`` configurations against the paper-faithful
+"""Fast MPC: whole closed-loop runs of ``sur`` configurations against the paper-faithful
 baseline, both measured in the same benchmark run.
 
 The paper's benchmark: ``nsb_static`` and ``nsb_dynamic``, 3 robots, N = 60, 12 s at 20 Hz (240

@@ -27,12 +27,14 @@ from solvers.base import SolverError
 from solvers.registry import PluginError
 
 from .executor import DaskExecutor, LocalExecutor, SchedulerError
+from .inputs import InputError
+from .lock import FolderBusy, FolderLock
 from .metadata import invocation, now_iso, record
 from .plan import RunPlan
 from .progress import Progress
-from .runner import MODES, Case, run_case, run_cases
+from .runner import MODES, Case, file_name_part, run_case, run_cases
 from .show import describe
-from .storage import CorruptResults, ResultsStore, atomic_write_text, check_folder, load_results, normalise
+from .storage import CorruptResults, ResultsStore, atomic_write_text, check_folder, normalise
 from .suite import (SuiteError, builtin_suite, builtin_suites, check_solver_spec, load_suite, scenario_entries,
                     scenario_entry, scenarios_of_problems)
 from .tables import markdown_table
@@ -177,7 +179,7 @@ def _plan(args: argparse.Namespace) -> RunPlan:
         if not (args.suite or args.config) and (scenarios or args.solver):
             suite = replace(suite, name=SELECTION_SUITE, description="a selection on the command line")
         return RunPlan.of_suite(suite, directory, bool(args.resume), argv)
-    except (ProblemError, SolverError, SuiteError) as exc:
+    except (ProblemError, SolverError, SuiteError, InputError) as exc:
         raise UsageError(str(exc)) from None
 
 
@@ -195,11 +197,9 @@ def _executor(args: argparse.Namespace) -> LocalExecutor | DaskExecutor:
         raise UsageError(str(exc)) from None
 
 
-def _check_store(directory: Path) -> None:
-    try:
-        check_folder(directory)
-    except CorruptResults as exc:
-        raise UsageError(f"corrupted results folder: {exc}") from None
+def log_path(directory: Path, suite: str) -> Path:
+    """The suite's log file: its name made a safe file name, inside the folder."""
+    return directory / f"{file_name_part(suite)}.log"
 
 
 def _suite_log(directory: Path, suite: str) -> logging.Logger:
@@ -210,19 +210,36 @@ def _suite_log(directory: Path, suite: str) -> logging.Logger:
     for handler in list(log.handlers):
         log.removeHandler(handler)
         handler.close()
-    handler = logging.FileHandler(directory / f"{suite}.log", encoding="utf-8")
+    handler = logging.FileHandler(log_path(directory, suite), encoding="utf-8")
     handler.setFormatter(logging.Formatter("%(asctime)s %(message)s"))
     log.addHandler(handler)
     return log
 
 
+def _open_store(directory: Path, command: str) -> ResultsStore:
+    """The folder's store: its lock taken (another live writer: a usage error naming it) and the
+    folder checked, before anything is written."""
+    try:
+        return ResultsStore(directory, command)
+    except FolderBusy as exc:
+        raise UsageError(str(exc)) from None
+    except CorruptResults as exc:
+        raise UsageError(f"corrupted results folder: {exc}") from None
+
+
 def _cmd_run(args: argparse.Namespace) -> int:
     plan = _plan(args)
     executor = _executor(args)
-    _check_store(plan.directory)  # a damaged folder stops here, before a cluster starts
+    if plan.directory.exists():
+        _open_store(plan.directory, "").close()  # a damaged or busy folder stops here, before a cluster starts
     with executor:  # Dask: started or reached here; SchedulerError before anything is written
-        store = ResultsStore(plan.directory)
-        return _execute(args, plan, executor, store)
+        with _open_store(plan.directory, " ".join([PROG, *plan.argv])) as store:
+            if plan.resume and store.missing_trajectories:
+                n = len(store.missing_trajectories)
+                print(f"{PROG}: {n} stored run{'s' if n > 1 else ''} lost {'their' if n > 1 else 'its'} trajectory "
+                      f"file (first: {store.missing_trajectories[0]}): running {'them' if n > 1 else 'it'} again",
+                      file=sys.stderr)
+            return _execute(args, plan, executor, store)
 
 
 def _execute(args: argparse.Namespace, plan: RunPlan, executor, store: ResultsStore) -> int:
@@ -263,7 +280,7 @@ def _execute(args: argparse.Namespace, plan: RunPlan, executor, store: ResultsSt
     log.info("finished: %d runs, %d failed (status error)", len(rows), failed)
     if failed:
         print(f"{failed} of {len(rows)} runs failed (status error); see the error column and "
-              f"{plan.directory / (plan.suite.name + '.log')}", file=sys.stderr)
+              f"{log_path(plan.directory, plan.suite.name)}", file=sys.stderr)
         return 1
     return 0
 
@@ -322,8 +339,22 @@ def _cmd_report(args: argparse.Namespace) -> int:
         return 0
     if not args.directory:
         raise UsageError("report: give a results folder (or --from-pytest-benchmark FILE.json)")
-    load_results(args.directory)  # a missing or unreadable folder is a usage error (see main)
-    print(reports.render(args.directory, args.output))
+    directory = Path(args.directory)
+    if not (directory / "results.parquet").is_file():
+        raise UsageError(f"report: no results.parquet in {directory}")
+    output = Path(args.output) if args.output else directory / "report.html"
+    lock = FolderLock(directory, " ".join([PROG, *args.argv]))
+    try:
+        if directory.resolve() in output.resolve().parents:
+            lock.acquire()  # it writes into the folder: not while a run writes there
+        check_folder(directory)  # the folder check of --resume
+        print(reports.render(directory, output))
+    except FolderBusy as exc:
+        raise UsageError(str(exc)) from None
+    except CorruptResults as exc:
+        raise UsageError(f"corrupted results folder: {exc}") from None
+    finally:
+        lock.release()
     return 0
 
 

@@ -9,6 +9,9 @@ Executors run many cases and yield each result as it finishes, so the caller sto
 :class:`LocalExecutor` (``--jobs N``: N worker processes at a time, driven by threads that only
 wait) and :class:`DaskExecutor` (``--scheduler tcp://HOST:PORT`` or ``local``: the same
 ``execute_isolated`` as a Dask task, so a crash kills a worker process, never a Dask worker).
+
+Trust: Dask sends results back pickled, and unpickling runs code, so the cluster is code you
+trust, like a suite file. What comes back is checked to be the run's RunResult before it is stored.
 """
 
 from __future__ import annotations
@@ -53,13 +56,31 @@ class RunResult:
     wall_s: float
 
 
+PROJECT_ROOT = Path(__file__).resolve().parents[1]
+"""Where this package's top-level packages live (site-packages, or the source checkout)."""
+
+
+def worker_path() -> list[str]:
+    """The worker's import path: the parent's (test plugins, installed plugins), without the
+    working folder, which the worker runs ``python -P`` without too. A ``benchmark.py`` or
+    ``solvers/`` there cannot shadow the package; a user's ``module:Class`` from the working folder
+    is still found, after everything installed (:func:`formulations.registry.import_user_module`)."""
+    cwd = Path.cwd().resolve()
+    kept = [str(PROJECT_ROOT)]
+    for entry in sys.path:
+        if entry and Path(entry).resolve() != cwd and entry not in kept:
+            kept.append(entry)
+    return kept
+
+
 def _worker_env(folder: Path) -> dict[str, str]:
-    """The parent's import path for the worker (test plugins, ``module:Class`` solvers), one
-    BLAS/OpenMP thread per run so that ``--jobs N`` means N busy cores, not N x threads, and the
-    file the worker's notices go to (:func:`solvers.base.notify`)."""
+    """The worker's import path (:func:`worker_path`), one BLAS/OpenMP thread per run so that
+    ``--jobs N`` means N busy cores, not N x threads, and the file the worker's notices go to
+    (:func:`solvers.base.notify`)."""
     env = dict(os.environ)
     env[NOTICE_ENV] = str(folder / NOTICES_FILE)
-    env["PYTHONPATH"] = os.pathsep.join(p for p in sys.path if p)
+    env["PYTHONPATH"] = os.pathsep.join(worker_path())
+    env.pop("PYTHONSTARTUP", None)
     env["MIOCP_BENCH_PARENT_PID"] = str(os.getpid())  # the worker exits if this process is already gone
     for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS"):
         env.setdefault(var, "1")
@@ -196,7 +217,7 @@ def execute_isolated(case: Case, timeout_s: float | None = None, on_notice: Noti
         (folder / "case.json").write_text(json.dumps(asdict(case)), encoding="utf-8")
         notices = _Notices(folder / NOTICES_FILE, case, on_notice)
         with open(folder / "output.log", "w+b") as out:
-            proc = subprocess.Popen([sys.executable, "-m", "benchmark.worker", str(folder)], stdin=subprocess.DEVNULL,
+            proc = subprocess.Popen([sys.executable, "-P", "-m", "benchmark.worker", str(folder)], stdin=subprocess.DEVNULL,
                                     stdout=out, stderr=subprocess.STDOUT, env=_worker_env(folder),
                                     start_new_session=True)
             LIVE.add(proc)
@@ -233,6 +254,22 @@ def _result(case: Case, folder: Path, returncode: int, timed_out: bool, timeout_
     tail = _tail(output)
     row.update(status="error", error=f"{why}; its last output: {tail}" if tail else why)
     return RunResult(case, row, None, output, wall_s)
+
+
+def checked_result(case: Case, result: object) -> RunResult:
+    """``result`` if it is the RunResult of ``case`` (what a Dask cluster sends back is checked
+    before it is stored), else an error row saying so."""
+    if isinstance(result, RunResult) and result.case == case and isinstance(result.row, dict) \
+            and (result.trajectory is None or isinstance(result.trajectory, pd.DataFrame)):
+        return result
+    return _error_result(case, f"the Dask cluster returned a {type(result).__name__}, not this run's result; "
+                               "nothing of it was stored")
+
+
+def _error_result(case: Case, error: str) -> RunResult:
+    row = base_row(case)
+    row.update(status="error", error=error)
+    return RunResult(case, row, None, "", float("nan"))
 
 
 class InProcessExecutor:
@@ -320,20 +357,45 @@ class DaskExecutor:
         return self
 
     def __exit__(self, *exc) -> None:
-        if self.client is not None:
-            self.client.close()
-        if self.cluster is not None:
-            self.cluster.close()
-        self.client = self.cluster = None
+        import logging
+
+        quiet = [logging.getLogger(name) for name in ("distributed", "tornado", "asyncio")]
+        levels = [log.level for log in quiet]
+        for log in quiet:  # a closing cluster logs closed connections as errors: not ours to show
+            log.setLevel(logging.CRITICAL + 1)
+        try:
+            if self.client is not None:
+                self.client.close()
+            if self.cluster is not None:
+                self.cluster.close()
+        except Exception:  # noqa: BLE001 - the results are stored; a noisy shutdown is not a failure
+            pass
+        finally:
+            for log, level in zip(quiet, levels):
+                log.setLevel(level)
+            self.client = self.cluster = None
+
+    def _security(self):
+        """Dask's own security settings (``distributed.comm.tls.*`` in its configuration); a
+        ``tls://`` address without them is a SchedulerError, not a connection that hangs or fails."""
+        from distributed.security import Security
+
+        security = Security()
+        if self.address.startswith("tls://") and not (security.tls_ca_file and security.tls_client_cert):
+            raise SchedulerError(f"--scheduler {self.address}: TLS needs Dask's security settings "
+                                 "(distributed.comm.tls.ca-file and tls.client.cert in the Dask configuration, "
+                                 "e.g. DASK_DISTRIBUTED__COMM__TLS__CA_FILE); none are set")
+        return security
 
     def _client(self):
         import logging
 
         from distributed import Client, LocalCluster
 
+        security = self._security() if self.address != "local" else None
         try:
             if self.address != "local":
-                return Client(self.address, timeout=f"{CONNECT_TIMEOUT_S}s"), None
+                return Client(self.address, timeout=f"{CONNECT_TIMEOUT_S}s", security=security), None
             cluster = LocalCluster(n_workers=self.jobs, threads_per_worker=1, processes=True,
                                    dashboard_address=None, silence_logs=logging.ERROR)
             return Client(cluster), cluster
@@ -353,11 +415,12 @@ class DaskExecutor:
         futures = {self.client.submit(execute_isolated, case, timeout_s, pure=False): case for case in cases}
         try:
             for future in as_completed(futures):
+                case = futures[future]
                 try:
-                    yield future.result()
+                    result = future.result()
                 except Exception as exc:  # noqa: BLE001 - a lost Dask worker is this run's error row
-                    row = base_row(futures[future])
-                    row.update(status="error", error=f"Dask task failed: {type(exc).__name__}: {exc}")
-                    yield RunResult(futures[future], row, None, "", float("nan"))
+                    yield _error_result(case, f"Dask task failed: {type(exc).__name__}: {exc}")
+                    continue
+                yield checked_result(case, result)
         finally:
             self.client.cancel(list(futures))

@@ -15,6 +15,7 @@ from datetime import datetime, timezone
 from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 
+from .inputs import InputError, loads_json, read_text
 from .storage import atomic_write_text
 
 SOLVER_PACKAGES = ("casadi", "pyomo", "highspy", "pyscipopt", "numba", "numpy", "pandas", "distributed")
@@ -63,9 +64,9 @@ def invocation(command: str, suite: str, jobs: int, scheduler: str | None, n_cas
 def record(directory: str | os.PathLike, current: dict) -> None:
     """Write ``current`` as the latest invocation of the folder, keeping earlier ones."""
     path = Path(directory) / "metadata.json"
-    try:
-        earlier = json.loads(path.read_text(encoding="utf-8")).get("invocations", [])
-    except (OSError, ValueError, AttributeError):
+    try:  # the store checked the file when it opened the folder (benchmark.storage.inspect_folder)
+        earlier = loads_json(read_text(path, "metadata"), str(path)).get("invocations", []) if path.exists() else []
+    except (InputError, AttributeError):
         earlier = []
     earlier = [inv for inv in earlier if inv.get("started_at") != current["started_at"]
                or inv.get("command") != current["command"]]

@@ -23,11 +23,13 @@ import pandas as pd
 
 import formulations
 import solvers
+from formulations.limits import check_nlp_memory
 from formulations.problem import Problem, ProblemError
 from formulations.registry import ProblemPluginError
 from formulations.spec import options_json, spec_label
 from solvers.registry import PluginError
 
+from .inputs import MAX_NAME_CHARS
 from .metrics import metrics
 from .simulate import NoPlanError, closed_loop, open_loop, worst_status
 from .storage import ResultsStore
@@ -53,11 +55,14 @@ def _digest(options: dict) -> str:
     return hashlib.sha1(json.dumps(options, sort_keys=True, default=str).encode()).hexdigest()[:8]
 
 
-def _file_name_part(name: str) -> str:
+def file_name_part(name: str) -> str:
     """``name`` with what a file name must not hold replaced (``:`` by ``.``, anything else
-    outside ``[A-Za-z0-9_.-]`` by ``_``, plus a digest of the original so two names stay two)."""
-    safe = _FILE_SAFE.sub("_", name.replace(":", "."))
-    return safe if safe == name.replace(":", ".") else f"{safe}.{_digest({'name': name})[:6]}"
+    outside ``[A-Za-z0-9_.-]`` and a leading dot by ``_``, plus a digest of the original so two
+    names stay two). Such a part never holds a separator or is ``..``."""
+    plain = name.replace(":", ".")
+    safe = _FILE_SAFE.sub("_", plain)
+    safe = "_" + safe[1:] if safe.startswith(".") else safe
+    return safe if safe == plain else f"{safe[:100]}.{_digest({'name': name})[:6]}"
 
 
 @dataclass(frozen=True)
@@ -71,13 +76,28 @@ class Case:
     seed: int = 0
     scenario_options: dict = field(default_factory=dict, hash=False)
 
+    def __post_init__(self) -> None:
+        """Every field of the type the run id and the worker rely on (a case may come from a
+        plan.json written elsewhere): a TypeError or ValueError naming the field."""
+        for name in ("scenario", "solver"):
+            value = getattr(self, name)
+            if not isinstance(value, str) or not value.strip() or len(value) > MAX_NAME_CHARS:
+                raise TypeError(f"{name}: expected a name of at most {MAX_NAME_CHARS} characters, got {value!r:.80}")
+        for name in ("options", "scenario_options"):
+            if not isinstance(getattr(self, name), dict):
+                raise TypeError(f"{name}: expected a table of options, got {getattr(self, name)!r:.80}")
+        if self.mode not in MODES:
+            raise ValueError(f"mode: expected one of {', '.join(MODES)}, got {self.mode!r:.80}")
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or not 0 <= self.seed < 2**32:
+            raise TypeError(f"seed: expected an integer in [0, 2**32), got {self.seed!r:.80}")
+
     @property
     def run_id(self) -> str:
         """The case's identity (and its trajectory's file name): every field of the case."""
-        scenario = _file_name_part(self.scenario)
+        scenario = file_name_part(self.scenario)
         if self.scenario_options:
             scenario += f"-{_digest(self.scenario_options)}"
-        return f"{scenario}-{_file_name_part(self.solver)}-{_digest(self.options)}-{self.mode}-s{self.seed}"
+        return f"{scenario}-{file_name_part(self.solver)}-{_digest(self.options)}-{self.mode}-s{self.seed}"
 
     @property
     def scenario_label(self) -> str:
@@ -102,6 +122,13 @@ def _expansion_problem(name: str, options: dict[str, Any]) -> Problem | None:
         return None
 
 
+def _int_or_none(text: Any) -> int | None:
+    try:
+        return int(text) or None
+    except (TypeError, ValueError):
+        return None  # not a number: the solver's own check names it
+
+
 def expand(scenarios: Sequence[ScenarioEntry], solver_specs: Sequence[str], mode: str = "closed_loop",
            seeds: Iterable[int] = (0,)) -> list[Case]:
     """All cases of a matrix; unknown scenario or solver names raise (ProblemError / SolverError)."""
@@ -121,6 +148,8 @@ def expand(scenarios: Sequence[ScenarioEntry], solver_specs: Sequence[str], mode
         scenario, scenario_options = _scenario_entry(entry)
         problem = _expansion_problem(scenario, scenario_options)
         for name, options, cls in parsed:
+            if problem is not None:  # a graph this machine cannot hold: refused before any run
+                check_nlp_memory(problem, _int_or_none(options.get("substeps")))
             variants = [dict(options)] if cls is None or problem is None else cls.expand_options(problem, options)
             cases += [Case(scenario, name, dict(v), mode, seed, dict(scenario_options))
                       for v in variants for seed in seeds]

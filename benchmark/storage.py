@@ -1,11 +1,17 @@
 """Results storage: one row per run (the results contract) plus one trajectory file per run.
 
-Rows are appended as runs finish and every file is written atomically (temporary file in the
-same folder, then ``os.replace``), so a killed run loses nothing that had finished.
-Layout of a results folder::
+Rows are appended as runs finish and every file is written atomically (a temporary file of the
+writer's own in the same folder, then ``os.replace``), so a killed run loses nothing that had
+finished. One writer at a time holds the folder's lock (:mod:`benchmark.lock`). Layout of a
+results folder::
 
-    results.parquet, results.csv     all rows, columns in RESULT_COLUMNS order
-    trajectories/<run_id>.parquet    per-sample trajectory of each run
+    results.parquet, results.csv     all rows, columns in RESULT_COLUMNS order, dtypes COLUMN_DTYPES
+    trajectories/<run_id>.parquet    per-sample trajectory of each run (TRAJECTORY_COLUMNS at least)
+    plan.json, metadata.json         what the run was to do, and every invocation into the folder
+    .lock                            held by the writer (benchmark.lock)
+
+:func:`check_folder` is the one check of a folder that ``--resume``, ``report`` and a
+:class:`ResultsStore` apply before they read or write anything.
 """
 
 from __future__ import annotations
@@ -13,9 +19,14 @@ from __future__ import annotations
 import os
 import tempfile
 from collections.abc import Callable
+from dataclasses import dataclass, field
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
+
+from .inputs import InputError, check_file_name, inside, loads_json, read_text
+from .lock import FolderLock
 
 RESULT_COLUMNS = [
     "problem", "scenario", "scenario_options", "solver", "options", "mode", "status", "cost", "relaxed_cost", "gap",
@@ -25,15 +36,31 @@ RESULT_COLUMNS = [
 """The results contract: these names are public API (design.md); readers rely on them."""
 EXTRA_COLUMNS = ["run_id"]
 """Columns beyond the contract that the harness writes (``run_id`` identifies a case for --resume)."""
+INTEGER_COLUMNS = ("switches", "n_steps", "seed")
+"""Nullable integers (pandas ``Int64``): a row without a value (a timeout) leaves the others integers."""
+FLOAT_COLUMNS = ("cost", "relaxed_cost", "gap", "max_violation", "integral_violation", "min_distance", "eta",
+                 "mean_step_ms", "max_step_ms", "solve_s", "compile_s")
+TEXT_COLUMNS = tuple(c for c in RESULT_COLUMNS + EXTRA_COLUMNS if c not in INTEGER_COLUMNS + FLOAT_COLUMNS)
+"""Strings, ``""`` where there is none."""
+COLUMN_DTYPES = {**{c: "Int64" for c in INTEGER_COLUMNS}, **{c: "float64" for c in FLOAT_COLUMNS},
+                 **{c: "object" for c in TEXT_COLUMNS}}
+"""The dtype of every column, fixed across appends."""
+TRAJECTORY_COLUMNS = ("t_s", "step_ms", "step_status")
+"""Columns every stored trajectory has (besides one per state, mode, control and output)."""
 
 
 class CorruptResults(ValueError):
     """A results folder that cannot be read back as it was written; nothing in it is changed."""
 
 
+TEMP_SUFFIX = ".tmp"
+
+
 def _atomic_write(path: Path, write: Callable[[str], None]) -> None:
+    """Write through a temporary file named after this process (``.NAME.<pid>.XXXX.tmp``), then
+    rename; the temporary file is removed on failure by its owner only."""
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.{os.getpid()}.", suffix=TEMP_SUFFIX)
     os.close(fd)
     try:
         write(tmp)
@@ -57,114 +84,292 @@ def write_parquet_atomic(path: str | os.PathLike, frame: pd.DataFrame) -> None:
     _atomic_write(Path(path), lambda p: frame.to_parquet(p, index=False))
 
 
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def sweep_temporary_files(directory: Path) -> list[Path]:
+    """Remove the temporary files of writers that are gone (a rename that never happened: the file
+    it was for is intact); another live process's file is left alone. Returns what was removed."""
+    removed = []
+    for stale in [*directory.glob(f".*{TEMP_SUFFIX}"), *(directory / "trajectories").glob(f".*{TEMP_SUFFIX}")]:
+        parts = stale.name.split(".")
+        pid = next((int(p) for p in parts[2:-1] if p.isdigit()), None)
+        if pid is None or (pid != os.getpid() and not _pid_alive(pid)):
+            stale.unlink(missing_ok=True)
+            removed.append(stale)
+    return removed
+
+
 def normalise(rows: pd.DataFrame) -> pd.DataFrame:
-    """Rows with every contract column present, in contract order (missing values NaN)."""
-    out = rows.reindex(columns=RESULT_COLUMNS + EXTRA_COLUMNS + [c for c in rows.columns
-                                                                 if c not in RESULT_COLUMNS + EXTRA_COLUMNS])
-    for col in ("options", "scenario_options", "switches_per_agent", "worst_constraint", "error", "version",
-                "started_at", "status", "run_id"):
-        out[col] = out[col].astype(object).where(out[col].notna(), "")
+    """Rows with every contract column present, in contract order, of the contract's dtype
+    (:data:`COLUMN_DTYPES`: integers stay integers when a row without a value is added)."""
+    known = RESULT_COLUMNS + EXTRA_COLUMNS
+    out = rows.reindex(columns=known + [c for c in rows.columns if c not in known])
+    for col in INTEGER_COLUMNS:
+        out[col] = pd.to_numeric(out[col], errors="coerce").round().astype("Int64")
+    for col in FLOAT_COLUMNS:
+        out[col] = pd.to_numeric(out[col], errors="coerce").astype("float64")
+    for col in TEXT_COLUMNS:
+        out[col] = out[col].astype(object).where(out[col].notna(), "").map(str).astype(object)
     return out
 
 
 def _read_rows(path: Path) -> pd.DataFrame:
     try:
-        return pd.read_parquet(path) if path.suffix == ".parquet" else pd.read_csv(path, keep_default_na=True)
-    except Exception as exc:  # noqa: BLE001 - pyarrow/pandas raise many types for a damaged file
+        return pd.read_parquet(path)
+    except Exception as exc:  # noqa: BLE001 - pyarrow raises many types for a damaged file
         raise CorruptResults(f"{path}: unreadable ({type(exc).__name__}: {exc}); truncated or not a results file? "
                              "Nothing was changed: move it away or restore it") from None
 
 
-def check_folder(directory: str | os.PathLike) -> pd.DataFrame:
-    """The stored rows of a results folder, after checking it is intact (empty if it has none).
-
-    Raises :class:`CorruptResults` naming the problem: an unreadable (e.g. truncated)
-    results.parquet or results.csv, columns outside the contract, duplicate or missing run ids,
-    an unreadable trajectory file. It only reads. (results.csv is a copy of results.parquet, which
-    is written first: a run killed between the two leaves the CSV one row short, and the store
-    rewrites it on open.)
-    """
-    directory = Path(directory)
-    parquet, csv = directory / "results.parquet", directory / "results.csv"
-    if not parquet.exists():
-        if csv.exists():
-            raise CorruptResults(f"{csv}: present without results.parquet (this harness writes both); "
-                                 "nothing was changed: restore results.parquet or start a new folder")
-        return pd.DataFrame(columns=RESULT_COLUMNS + EXTRA_COLUMNS)
-    rows = _read_rows(parquet)
+def _check_columns(rows: pd.DataFrame, path: Path) -> None:
+    """Exactly the contract's columns, each of a dtype its contract type can come from."""
     unknown = [c for c in rows.columns if c not in RESULT_COLUMNS + EXTRA_COLUMNS]
     if unknown:
-        raise CorruptResults(f"{parquet}: unknown columns {unknown} (not in the results contract); "
-                             "nothing was changed")
-    ids = rows["run_id"] if "run_id" in rows else pd.Series([""] * len(rows))
-    if (ids.isna() | (ids.astype(str) == "")).any():
-        raise CorruptResults(f"{parquet}: {int((ids.isna() | (ids.astype(str) == '')).sum())} rows without a run_id; "
-                             "nothing was changed")
+        raise CorruptResults(f"{path}: unknown columns {unknown} (not in the results contract); nothing was changed")
+    missing = [c for c in RESULT_COLUMNS + EXTRA_COLUMNS if c not in rows.columns]
+    if missing:
+        raise CorruptResults(f"{path}: missing columns {missing} of the results contract (written by another "
+                             "version, or edited?); nothing was changed: start a new folder")
+    for col in INTEGER_COLUMNS + FLOAT_COLUMNS:
+        values = rows[col]
+        if not (pd.api.types.is_numeric_dtype(values) and not pd.api.types.is_bool_dtype(values)) \
+                and values.notna().any():
+            raise CorruptResults(f"{path}: column {col!r} holds {values.dtype} values, the contract says numbers; "
+                                 "nothing was changed")
+    for col in TEXT_COLUMNS:
+        text = rows[col].dropna()
+        if len(text) and not all(isinstance(v, str) for v in text):
+            raise CorruptResults(f"{path}: column {col!r} holds non-text values, the contract says text; "
+                                 "nothing was changed")
+
+
+def _check_run_ids(rows: pd.DataFrame, path: Path) -> None:
+    ids = rows["run_id"]
+    empty = ids.isna() | (ids.astype(str) == "")
+    if empty.any():
+        raise CorruptResults(f"{path}: {int(empty.sum())} rows without a run_id; nothing was changed")
+    for run_id in ids:
+        try:
+            check_file_name(run_id, "run_id")
+        except InputError as exc:
+            raise CorruptResults(f"{path}: {exc}; nothing was changed") from None
     dup = sorted(set(ids[ids.duplicated()]))
     if dup:
-        raise CorruptResults(f"{parquet}: run_id {dup[0]!r} stored more than once; nothing was changed")
+        raise CorruptResults(f"{path}: run_id {dup[0]!r} stored more than once; nothing was changed")
+
+
+def _same_values(a: pd.DataFrame, b: pd.DataFrame) -> tuple[int, str] | None:
+    """The first (row, column) where two normalised row sets differ, None if they agree (numbers
+    to 1e-12 relative, text exactly)."""
+    for col in RESULT_COLUMNS + EXTRA_COLUMNS:
+        x, y = a[col].to_numpy(), b[col].to_numpy()
+        if col in INTEGER_COLUMNS + FLOAT_COLUMNS:
+            xf, yf = pd.to_numeric(a[col]).to_numpy("float64", na_value=np.nan), \
+                pd.to_numeric(b[col]).to_numpy("float64", na_value=np.nan)
+            same = np.isclose(xf, yf, rtol=1e-12, atol=0.0, equal_nan=True)
+        else:
+            same = x.astype(str) == y.astype(str)
+        if not same.all():
+            return int(np.argmin(same)), col
+    return None
+
+
+def csv_state(directory: Path, rows: pd.DataFrame) -> str:
+    """``"same"`` if results.csv holds exactly ``rows``; ``"behind"`` if it holds all but the last
+    (a writer killed between the Parquet and the CSV file: the store rewrites it); otherwise a
+    CorruptResults naming the first row and column that differ."""
+    path = directory / "results.csv"
+    if not path.exists():
+        return "behind"  # a copy: written again on open
+    try:  # text as written (an error message "None" stays a string), empty numbers as NaN
+        csv = pd.read_csv(path, keep_default_na=False, dtype={c: str for c in TEXT_COLUMNS},
+                          na_values={c: [""] for c in INTEGER_COLUMNS + FLOAT_COLUMNS})
+    except Exception as exc:  # noqa: BLE001 - pandas raises many types for a damaged file
+        raise CorruptResults(f"{path}: unreadable ({type(exc).__name__}: {exc}); nothing was changed") from None
+    missing = [c for c in RESULT_COLUMNS + EXTRA_COLUMNS if c not in csv.columns]
+    if missing or [c for c in csv.columns if c not in RESULT_COLUMNS + EXTRA_COLUMNS]:
+        _differs(path, f"has other columns than results.parquet ({missing[:3] or 'extra ones'})")
+    stored, csv = normalise(rows), normalise(csv)
+    if len(csv) == len(stored) and _same_values(stored, csv) is None:
+        return "same"
+    if len(csv) == len(stored) - 1 and _same_values(stored.iloc[:-1].reset_index(drop=True), csv) is None:
+        return "behind"
+    if len(csv) != len(stored):
+        _differs(path, f"holds {len(csv)} rows, results.parquet {len(stored)}")
+    row, col = _same_values(stored, csv)
+    _differs(path, f"row {row + 1}, column {col!r}: {csv[col].iloc[row]!r} where results.parquet has "
+                   f"{stored[col].iloc[row]!r} (edited?)")
+    return "differs"
+
+
+def _differs(path: Path, why: str) -> str:
+    raise CorruptResults(f"{path} {why}; it is a copy of results.parquet. Nothing was changed: restore it, "
+                         "or delete it and the next run into the folder writes it again")
+
+
+def _check_trajectory(path: Path) -> None:
     import pyarrow.parquet as pq
 
-    for run_id in ids:
-        path = directory / "trajectories" / f"{run_id}.parquet"
+    try:
+        names = set(pq.read_schema(path).names)
+    except Exception as exc:  # noqa: BLE001 - pyarrow raises many types for a damaged file
+        raise CorruptResults(f"{path}: unreadable trajectory ({type(exc).__name__}: {exc}); nothing was changed") \
+            from None
+    missing = [c for c in TRAJECTORY_COLUMNS if c not in names]
+    if missing:
+        raise CorruptResults(f"{path}: not a trajectory of this harness (no columns {missing}); nothing was changed")
+
+
+def _check_metadata(directory: Path) -> None:
+    path = directory / "metadata.json"
+    if not path.exists():
+        return
+    try:
+        data = loads_json(read_text(path, "metadata"), str(path))
+    except InputError as exc:
+        raise CorruptResults(f"{exc}; nothing was changed") from None
+    invocations = data.get("invocations", []) if isinstance(data, dict) else None
+    if not isinstance(invocations, list) or not all(isinstance(i, dict) for i in invocations):
+        raise CorruptResults(f"{path}: not the metadata this harness writes (an object with a list of invocations); "
+                             "nothing was changed")
+
+
+@dataclass
+class FolderCheck:
+    """What :func:`check_folder` found: the stored rows, and the run ids of rows whose run had a
+    trajectory (``n_steps`` > 0) that is no longer there."""
+
+    rows: pd.DataFrame
+    missing_trajectories: list[str] = field(default_factory=list)
+    csv: str = "same"
+
+
+def inspect_folder(directory: str | os.PathLike, metadata: bool = True) -> FolderCheck:
+    """Check a results folder, reading only. Raises :class:`CorruptResults` naming the problem: an
+    unreadable (e.g. truncated) results.parquet or results.csv, columns outside or missing from
+    the contract or of the wrong type, a results.csv whose values differ from results.parquet,
+    duplicate, missing or unsafe run ids, a trajectory that is unreadable or of another schema, a
+    ``trajectories`` that is not a folder, a damaged metadata.json (unless ``metadata`` is False:
+    the report shows such a file as a note)."""
+    directory = Path(directory)
+    parquet = directory / "results.parquet"
+    for name in ("results.parquet", "results.csv", "trajectories", "metadata.json", "plan.json"):
+        if (directory / name).is_symlink():
+            raise CorruptResults(f"{directory / name}: a symbolic link; this harness writes none. Nothing was changed")
+    trajectories = directory / "trajectories"
+    if trajectories.exists() and not trajectories.is_dir():
+        raise CorruptResults(f"{trajectories}: a file where the folder of trajectories belongs; nothing was changed")
+    if metadata:
+        _check_metadata(directory)
+    if not parquet.exists():
+        if (directory / "results.csv").exists():
+            raise CorruptResults(f"{directory / 'results.csv'}: present without results.parquet (this harness writes "
+                                 "both); nothing was changed: restore results.parquet or start a new folder")
+        return FolderCheck(pd.DataFrame(columns=RESULT_COLUMNS + EXTRA_COLUMNS))
+    rows = _read_rows(parquet)
+    _check_columns(rows, parquet)
+    _check_run_ids(rows, parquet)
+    csv = csv_state(directory, rows)
+    missing = []
+    for run_id, n_steps in zip(rows["run_id"], pd.to_numeric(rows["n_steps"], errors="coerce")):
+        path = trajectories / f"{run_id}.parquet"
         if path.exists():
-            try:
-                pq.read_metadata(path)
-            except Exception as exc:  # noqa: BLE001
-                raise CorruptResults(f"{path}: unreadable trajectory ({type(exc).__name__}: {exc}); "
-                                     "nothing was changed") from None
-    return rows
+            _check_trajectory(path)
+        elif pd.notna(n_steps) and n_steps > 0:
+            missing.append(run_id)
+    return FolderCheck(rows, missing, csv)
+
+
+def check_folder(directory: str | os.PathLike) -> pd.DataFrame:
+    """The stored rows of an intact results folder (empty if it has none); see :func:`inspect_folder`.
+    A row whose trajectory is missing is damage too (``--resume`` runs such cases again)."""
+    found = inspect_folder(directory)
+    if found.missing_trajectories:
+        n = len(found.missing_trajectories)
+        raise CorruptResults(f"{Path(directory) / 'trajectories'}: {n} run{'s' if n > 1 else ''} without "
+                             f"{'their' if n > 1 else 'its'} trajectory file (first: {found.missing_trajectories[0]}); "
+                             "nothing was changed: `miocp-bench run --resume DIR` runs them again")
+    return found.rows
 
 
 class ResultsStore:
-    """A results folder that rows are appended to, one finished run at a time.
+    """A results folder that rows are appended to, one finished run at a time, by one writer.
 
-    Opening checks the folder (:func:`check_folder`): a damaged folder raises CorruptResults
-    before anything is written. Temporary files left by a killed run are removed.
+    Opening takes the folder's lock (:class:`benchmark.lock.FolderLock`: FolderBusy naming the
+    live holder) and checks the folder (:func:`inspect_folder`): a damaged folder raises
+    CorruptResults before anything is written. Rows whose trajectory is missing are dropped from
+    :attr:`run_ids` (``missing_trajectories``), so that ``--resume`` runs them again. Temporary files
+    of writers that are gone are removed. Close it (or use ``with``) to release the lock.
     """
 
-    def __init__(self, directory: str | os.PathLike):
+    def __init__(self, directory: str | os.PathLike, command: str = ""):
         self.directory = Path(directory)
-        self._rows = check_folder(self.directory)
-        self.directory.mkdir(parents=True, exist_ok=True)
+        self.lock = FolderLock(self.directory, command).acquire()
+        try:
+            found = inspect_folder(self.directory)
+        except BaseException:
+            self.lock.release()
+            raise
+        self._rows = found.rows
+        self.missing_trajectories = found.missing_trajectories
         self.trajectory_dir = self.directory / "trajectories"
-        for stale in [*self.directory.glob(".*.tmp"), *self.trajectory_dir.glob(".*.tmp")]:
-            stale.unlink(missing_ok=True)  # a rename that never happened: the file it was for is intact
-        if len(self._rows) and not self._csv_matches():
+        sweep_temporary_files(self.directory)
+        if len(self._rows) and found.csv != "same":
             rows = self.rows
             _atomic_write(self.directory / "results.csv", lambda p: rows.to_csv(p, index=False))
 
-    def _csv_matches(self) -> bool:
-        try:
-            return len(_read_rows(self.directory / "results.csv")) == len(self._rows)
-        except (CorruptResults, FileNotFoundError):
-            return False
+    def close(self) -> None:
+        """Release the folder's lock."""
+        self.lock.release()
+
+    def __enter__(self) -> ResultsStore:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
 
     @property
     def run_ids(self) -> set[str]:
-        """Run ids of the stored rows (what ``--resume`` skips)."""
-        return set(self._rows["run_id"]) if "run_id" in self._rows else set()
+        """Run ids of the stored rows that are complete (what ``--resume`` skips)."""
+        return set(self._rows["run_id"]) - set(self.missing_trajectories) if "run_id" in self._rows else set()
 
     @property
     def rows(self) -> pd.DataFrame:
         return normalise(self._rows)
+
+    def _trajectory_path(self, run_id: str) -> Path:
+        check_file_name(run_id, "run_id")
+        return inside(self.directory, self.trajectory_dir / f"{run_id}.parquet", "trajectory")
 
     def append(self, row: dict, trajectory: pd.DataFrame | None = None) -> None:
         """Store one finished run: its trajectory first, then the rows files.
 
         A run with the ``run_id`` of a stored one replaces it (row and trajectory): running the
         same case again into the same folder updates it instead of leaving a stale duplicate.
+        A row's ``run_id`` must be a safe file name (InputError otherwise, nothing written).
         """
+        if not self.lock.held:
+            raise RuntimeError(f"{self.directory}: the results store is closed")
         run_id = row.get("run_id") or ""
-        path = self.trajectory_dir / f"{run_id}.parquet"
-        if trajectory is not None and run_id:
+        path = self._trajectory_path(run_id) if run_id else None
+        if trajectory is not None and path is not None:
             _atomic_write(path, lambda p: trajectory.to_parquet(p, index=False))
-        elif run_id and path.exists():
+        elif path is not None and path.is_file():
             path.unlink()  # the new run of this case has no trajectory: do not leave the old one
         new = pd.DataFrame([row])
         if run_id and "run_id" in self._rows:
             self._rows = self._rows[self._rows["run_id"] != run_id]
-        self._rows = new if self._rows.empty else pd.concat([self._rows, new], ignore_index=True)
+        self.missing_trajectories = [r for r in self.missing_trajectories if r != run_id]
+        self._rows = normalise(new) if self._rows.empty else pd.concat([normalise(self._rows), normalise(new)],
+                                                                       ignore_index=True)
         rows = self.rows
         _atomic_write(self.directory / "results.parquet", lambda p: rows.to_parquet(p, index=False))
         _atomic_write(self.directory / "results.csv", lambda p: rows.to_csv(p, index=False))
@@ -172,14 +377,15 @@ class ResultsStore:
 
     def trajectory(self, run_id: str) -> pd.DataFrame:
         """The stored trajectory of one run."""
-        return pd.read_parquet(self.trajectory_dir / f"{run_id}.parquet")
+        return pd.read_parquet(self._trajectory_path(run_id))
 
 
 def load_results(directory: str | os.PathLike) -> pd.DataFrame:
-    """All rows of a results folder (Parquet, else CSV)."""
+    """All rows of a results folder, after the folder check (:func:`inspect_folder`: CorruptResults
+    for a damaged folder; rows whose trajectory is missing are kept, without their figures, and a
+    damaged metadata.json is the reader's to report). A
+    folder without results.parquet is a FileNotFoundError."""
     directory = Path(directory)
-    if (directory / "results.parquet").exists():
-        return normalise(pd.read_parquet(directory / "results.parquet"))
-    if (directory / "results.csv").exists():
-        return normalise(pd.read_csv(directory / "results.csv"))
-    raise FileNotFoundError(f"no results.parquet or results.csv in {directory}")
+    if not (directory / "results.parquet").exists():
+        raise FileNotFoundError(f"no results.parquet in {directory}")
+    return normalise(inspect_folder(directory, metadata=False).rows)

@@ -20,7 +20,6 @@ the file, the key and what is wrong, before anything runs.
 from __future__ import annotations
 
 import math
-import tomllib
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from importlib import resources
@@ -31,7 +30,9 @@ import formulations
 import solvers
 from formulations.problem import ProblemError
 from formulations.registry import ProblemPluginError
-from formulations.spec import spec_label
+from formulations.spec import SpecError, spec_label, split_top_level
+
+from .inputs import InputError, loads_toml, read_text
 
 MODES = ("closed_loop", "open_loop")
 _SUITE_KEYS = {"description", "repetitions", "timeout_s", "matrix"}
@@ -80,9 +81,9 @@ class Suite:
         for m in matrices:
             _check_mode(m.mode, "--mode")
         if repetitions is not None:
-            _check_repetitions(repetitions, "--repetitions")
+            check_repetitions(repetitions, "--repetitions")
         if timeout_s is not None:
-            _check_timeout(timeout_s, "--timeout")
+            check_timeout(timeout_s, "--timeout")
         return replace(self, matrices=matrices, repetitions=self.repetitions if repetitions is None else repetitions,
                        timeout_s=self.timeout_s if timeout_s is None else timeout_s)
 
@@ -93,13 +94,13 @@ def _check_mode(mode: Any, where: str) -> str:
     return mode
 
 
-def _check_repetitions(value: Any, where: str) -> int:
+def check_repetitions(value: Any, where: str) -> int:
     if isinstance(value, bool) or not isinstance(value, int) or not 1 <= value <= 10_000:
         raise SuiteError(f"{where}: must be an integer between 1 and 10000, got {value!r}")
     return value
 
 
-def _check_timeout(value: Any, where: str) -> float:
+def check_timeout(value: Any, where: str) -> float:
     if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value) or value <= 0:
         raise SuiteError(f"{where}: must be a positive number of seconds, got {value!r}")
     return float(value)
@@ -187,15 +188,15 @@ def _table_entry(entry: dict, where: str) -> tuple[str, dict[str, Any]]:
     name, options = entry.get("name"), entry.get("options", {})
     if not isinstance(name, str) or not name.strip():
         raise SuiteError(f"{where}.name: must be a non-empty string, got {name!r}")
-    if not isinstance(options, dict) or not all(_plain_value(v) for v in options.values()):
+    if not isinstance(options, dict) or not all(plain_value(v) for v in options.values()):
         raise SuiteError(f"{where}.options: must be a table of strings, numbers, booleans or arrays of them, "
                          f"got {options!r}")
     return name, options
 
 
-def _plain_value(value: Any, depth: int = 0) -> bool:
+def plain_value(value: Any, depth: int = 0) -> bool:
     if isinstance(value, list):
-        return depth < 8 and all(_plain_value(v, depth + 1) for v in value)
+        return depth < 8 and all(plain_value(v, depth + 1) for v in value)
     return isinstance(value, str | int | float | bool)
 
 
@@ -210,6 +211,14 @@ def _option_text(value: Any) -> str:
     return str(value).lower() if isinstance(value, bool) else str(value)
 
 
+def _injects(value: str) -> bool:
+    """A value that, written into ``NAME[key=value]``, would not come back as one value."""
+    try:
+        return len(split_top_level(value)) > 1  # a comma outside brackets starts another option
+    except SpecError:  # unbalanced brackets would end the spec early
+        return True
+
+
 def _solver_entry(entry: Any, where: str) -> str:
     if isinstance(entry, str):
         spec = entry
@@ -217,6 +226,10 @@ def _solver_entry(entry: Any, where: str) -> str:
         name, options = _table_entry(entry, where)
         if not all(isinstance(v, str | int | float | bool) for v in options.values()):
             raise SuiteError(f"{where}.options: solver options are strings, numbers or booleans, got {options!r}")
+        for key, value in options.items():
+            if isinstance(value, str) and _injects(value):
+                raise SuiteError(f"{where}.options.{key}: {value!r} would split into more options in the spec "
+                                 f"{name}[{key}=...]; a value holds no ',' '[' ']' outside parentheses")
         spec = solver_spec(name, options)
     else:
         raise SuiteError(f"{where}: must be 'NAME[k=v,...]' or {{ name = ..., options = {{...}} }}, got {entry!r}")
@@ -258,9 +271,9 @@ def _matrix(block: Any, where: str) -> Matrix:
 def parse_suite(text: str, name: str, source: str = "<string>") -> Suite:
     """A suite from TOML text; every error is a SuiteError starting with ``source``."""
     try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise SuiteError(f"{source}: not valid TOML: {exc}") from None
+        data = loads_toml(text, source)
+    except InputError as exc:
+        raise SuiteError(str(exc)) from None
     unknown = sorted(set(data) - _SUITE_KEYS)
     if unknown:
         raise SuiteError(f"{source}: unknown key {unknown[0]!r} (known: {', '.join(sorted(_SUITE_KEYS))})")
@@ -271,19 +284,21 @@ def parse_suite(text: str, name: str, source: str = "<string>") -> Suite:
     if not isinstance(blocks, list) or not blocks:
         raise SuiteError(f"{source}: needs at least one [[matrix]] block")
     matrices = tuple(_matrix(b, f"{source}: matrix[{i}]") for i, b in enumerate(blocks))
-    repetitions = _check_repetitions(data.get("repetitions", 1), f"{source}: repetitions")
+    repetitions = check_repetitions(data.get("repetitions", 1), f"{source}: repetitions")
     timeout = data.get("timeout_s")
-    timeout = None if timeout is None else _check_timeout(timeout, f"{source}: timeout_s")
+    timeout = None if timeout is None else check_timeout(timeout, f"{source}: timeout_s")
     return Suite(name, matrices, description, repetitions, timeout, source)
 
 
 def load_suite(path: str | Path) -> Suite:
     """A suite from a TOML file (``--config``); unreadable files are SuiteErrors too."""
     path = Path(path)
+    if path.exists() and not path.is_file():
+        raise SuiteError(f"{path}: not a suite file (a {'folder' if path.is_dir() else 'device or pipe'})")
     try:
-        text = path.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as exc:
-        raise SuiteError(f"{path}: cannot read suite file: {exc}") from None
+        text = read_text(path, "suite file")
+    except InputError as exc:
+        raise SuiteError(str(exc)) from None
     return parse_suite(text, path.stem, str(path))
 
 

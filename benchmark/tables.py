@@ -15,6 +15,8 @@ TABLE_COLUMNS = ["scenario", "solver", "options", "status", "cost", "switches", 
 
 
 def _cell(value) -> str:
+    if value is pd.NA:  # a nullable integer without a value
+        return ""
     if isinstance(value, float):
         if math.isnan(value):
             return ""

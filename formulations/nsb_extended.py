@@ -55,6 +55,8 @@ from .nsb import (
     motion_task,
     obstacle_task,
 )
+from . import limits
+from .limits import check_count
 from .nsb_paper import MODE_NAMES as PAPER_MODE_NAMES
 from .nsb_paper import PARAMS_PER_ROBOT, UNSEEN_OFFSET_M, Obstacle, logic_rule
 from .nsb_supervisor import FiniteStateSupervisor, Threat, threat_function
@@ -98,6 +100,7 @@ def _check_int(name: str, value, minimum: int) -> None:
 
 
 def _check_obstacles(obstacles: Sequence[Obstacle], name: str = "obstacles") -> None:
+    check_count(f"{name} (count)", len(obstacles), limits.MAX_OBSTACLES, "MAX_OBSTACLES")
     for k, obstacle in enumerate(obstacles):
         if not isinstance(obstacle, Obstacle):
             raise ProblemError(f"{name}[{k}]: expected an Obstacle, got {type(obstacle).__name__}")
@@ -325,6 +328,7 @@ class CrossingParams:
 
     def __post_init__(self) -> None:
         _check_int("n_robots", self.n_robots, 1)
+        check_count("n_robots", self.n_robots, limits.MAX_ROBOTS, "MAX_ROBOTS")
         _check_int("seed", self.seed, 0)
         _check_bool(self, ("robots_as_obstacles", "robot_task"))
         if self.noise_seed is not None:
@@ -337,6 +341,9 @@ class CrossingParams:
                                "lambda_robot", "horizon_s", "t_final_s"))
         _check_positive(self, ("static_per_robot", "moving_per_robot", "noise_std_m", "tracking_weight", "slack_weight",
                                "preference_weight", "hysteresis_m"), allow_zero=True)
+        check_count("obstacles ((static_per_robot + moving_per_robot) * n_robots)",
+                    (self.static_per_robot + self.moving_per_robot) * self.n_robots, limits.MAX_OBSTACLES,
+                    "MAX_OBSTACLES")
         speeds = np.asarray(self.moving_speed_mps, dtype=float) if np.ndim(self.moving_speed_mps) == 1 else np.zeros(0)
         if speeds.shape != (2,) or not np.isfinite(speeds).all() or not 0 < speeds[0] <= speeds[1]:
             raise ProblemError(f"moving_speed_mps: expected (low, high) with 0 < low <= high, got {self.moving_speed_mps!r}")

@@ -203,6 +203,10 @@ class Problem:
                 raise ProblemError(f"{name}: must be an integer >= 1, got {value!r}")
         if self.t_final_s is not None and (not math.isfinite(self.t_final_s) or self.t_final_s < self.dt_s):
             raise ProblemError(f"t_final_s: must be at least one sample ({self.dt_s} s), got {self.t_final_s!r}")
+        from .limits import check_grid
+
+        check_grid(self.n_intervals, int(self.substeps), int(self.plant_substeps),
+                   (self.t_final_s or self.horizon_s) / self.dt_s)
 
     def _validate_symbols(self) -> None:
         _symbols("x", self.x, "states")

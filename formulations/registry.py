@@ -40,6 +40,7 @@ from functools import lru_cache
 from importlib.metadata import entry_points
 from typing import Any
 
+from .limits import check_builder_options
 from .problem import Problem, ProblemError
 from .spec import SpecError, convert, option_text, parse_spec
 
@@ -161,6 +162,7 @@ class Scenario:
                 out[key] = convert(value, annotation, key)
             except ValueError as exc:
                 raise ProblemError(f"{exc} (an option of scenario {self.name})") from None
+        check_builder_options({**self.fixed, **out})  # sizes within the limits, before anything is built
         return out
 
     def build(self, options: Mapping[str, Any] | None = None, seed: int | None = None) -> Problem:

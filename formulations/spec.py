@@ -26,7 +26,7 @@ class SpecError(ValueError):
     """A malformed spec or option value; the message names it."""
 
 
-def _split_top_level(text: str) -> list[str]:
+def split_top_level(text: str) -> list[str]:
     """``text`` split at the commas outside (), [] and {}."""
     parts, depth, start = [], 0, 0
     for i, char in enumerate(text):
@@ -57,7 +57,7 @@ def parse_spec(spec: str, kind: str = "spec") -> tuple[str, dict[str, str]]:
         raise SpecError(f"{kind} spec {spec!r} is not NAME or NAME[key=value,...]")
     options: dict[str, str] = {}
     try:
-        items = _split_top_level(match["opts"] or "")
+        items = split_top_level(match["opts"] or "")
     except SpecError as exc:
         raise SpecError(f"{kind} spec {spec!r}: {exc}") from None
     for item in filter(None, (s.strip() for s in items)):

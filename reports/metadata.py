@@ -10,7 +10,6 @@ says which machine it describes.
 
 from __future__ import annotations
 
-import json
 import os
 from dataclasses import dataclass, field
 from datetime import datetime, timezone
@@ -18,6 +17,7 @@ from pathlib import Path
 
 import pandas as pd
 
+from benchmark.inputs import InputError, loads_json, read_text
 from benchmark.metadata import machine as this_machine
 from benchmark.metadata import solver_versions as installed_versions
 
@@ -51,9 +51,9 @@ def _read_json(path: Path, notes: list[str]) -> dict:
     if not path.is_file():
         return {}
     try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, ValueError) as exc:
-        notes.append(f"{path.name} is unreadable ({type(exc).__name__}); header from the results rows")
+        data = loads_json(read_text(path, "metadata"), path.name)  # bounded size and nesting
+    except InputError as exc:
+        notes.append(f"{path.name} is unreadable ({str(exc).split(': ', 1)[-1][:80]}); header from the results rows")
         return {}
     if not isinstance(data, dict):
         notes.append(f"{path.name} is not a JSON object; header from the results rows")

@@ -24,6 +24,7 @@ import casadi as ca
 import numpy as np
 
 from formulations.integrators import step_function
+from formulations.limits import check_nlp_memory
 from formulations.problem import Problem, ProblemError
 
 SOLVER_STATUS = {
@@ -130,6 +131,7 @@ class RelaxedNlp:
         n_soft = int(pr.soft_constraint_function.size1_out(0))
         n_hard = int(pr.hard_constraint_function.size1_out(0))
         self.n_soft = n_soft
+        check_nlp_memory(pr, substeps)  # a ProblemError before a graph too big for this machine is built
         phi = step_function(pr, integrator or pr.integrator, substeps or pr.substeps)
         dt = pr.dt_s
         x_hat0 = ca.SX.sym("x_hat0", nx)

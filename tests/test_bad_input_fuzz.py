@@ -1,4 +1,4 @@
-"""Hypothesis fuzz of bad input: malformed suite TOML files and malformed Problem arguments end
+"""Hypothesis fuzz of bad input: malformed suite TOML files, plans, problem options and Problem arguments end
 in one clear line (exit code 2 on the CLI) naming what is wrong, never a traceback, and never
 a results folder written in part."""
 
@@ -214,3 +214,82 @@ def test_bad_solve_arguments_are_one_line(capsys, argv, named):
     code = cli.main(["solve", *[a for kv in merged.items() for a in kv]])
     err = capsys.readouterr().err
     assert code == 2 and err.count("\n") == 1 and named in err, err
+
+
+# ----------------------------------------------------------------- hostile plan.json and problem options
+JSON_VALUES = st.recursive(st.none() | st.booleans() | st.integers(-2**70, 2**70) | st.floats() | st.text(max_size=30),
+                           lambda inner: st.lists(inner, max_size=3) | st.dictionaries(st.text(max_size=8), inner,
+                                                                                        max_size=3), max_leaves=6)
+PLAN_KEYS = ["suite", "description", "source", "timeout_s", "repetitions", "cases", "unknown"]
+CASE_KEYS = ["scenario", "solver", "options", "mode", "seed", "scenario_options", "unknown"]
+VALID_PLAN = {"suite": "s", "description": "", "source": "", "timeout_s": None, "repetitions": 1,
+              "cases": [{"scenario": "egerstedt", "solver": "fixed", "options": {"mode": "mode_1"},
+                         "mode": "open_loop", "seed": 0, "scenario_options": {"n_intervals": 10}}]}
+
+
+def _one_line_or_valid(call) -> None:
+    from benchmark.suite import SuiteError
+
+    try:
+        call()
+    except SuiteError as exc:
+        assert "\n" not in str(exc) and str(exc), exc
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.lists(st.tuples(st.booleans(), st.sampled_from(PLAN_KEYS + CASE_KEYS), JSON_VALUES), min_size=1, max_size=3))
+def test_a_plan_with_any_json_in_any_field_is_valid_or_one_line(changes):
+    """300 plans, each with one to three fields (of the plan or of its case) set to arbitrary JSON."""
+    import copy
+
+    from benchmark.plan import check_plan
+
+    plan = copy.deepcopy(VALID_PLAN)
+    for in_case, key, value in changes:
+        (plan["cases"][0] if in_case and isinstance(plan.get("cases"), list) and plan["cases"]
+         and isinstance(plan["cases"][0], dict) else plan)[key] = value
+    _one_line_or_valid(lambda: check_plan(plan, "plan.json"))
+
+
+@settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(st.sampled_from(PLAN_KEYS), JSON_VALUES)
+def test_a_hostile_plan_on_the_cli_is_exit_2_and_one_line(capsys, no_runs, key, value):
+    """30 plans through ``run --resume``: a usage error, or (a valid plan) the runner is reached."""
+    import json as _json
+
+    folder = Path(tempfile.mkdtemp())
+    plan = dict(VALID_PLAN, **{key: value})
+    (folder / "plan.json").write_text(_json.dumps(plan))
+    try:
+        code = cli.main(["run", "--resume", str(folder), "--no-report"])
+    except AssertionError as exc:  # the plan was valid: the runner was reached
+        assert "reached the runner" in str(exc)
+        return
+    err = capsys.readouterr().err
+    assert code == 2 and err.count("\n") == 1 and "Traceback" not in err, err
+    assert sorted(p.name for p in folder.iterdir()) == ["plan.json"]  # nothing written
+
+
+PROBLEM_OPTION_VALUES = st.one_of(st.text(max_size=20), st.integers(-10**15, 10**15).map(str),
+                                  st.floats().map(repr), st.sampled_from(["1e400", "nan", "-0", "[1,2]", "((", "]", "0x10"]))
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.sampled_from(["egerstedt", "fuller", "lotka_volterra", "nsb_crossing_3", "nsb_formation", "double_tank"]),
+       st.sampled_from(["n_intervals", "horizon_s", "substeps", "t_final_s", "seed", "no_such_option", "integrator"]),
+       PROBLEM_OPTION_VALUES)
+def test_any_problem_option_value_is_valid_or_one_line(scenario, key, text):
+    """200 scenario specs ``NAME[key=value]`` with arbitrary values: checked, converted and built, or
+    one SuiteError line (never a traceback from a builder, never minutes of memory growth)."""
+    from benchmark.suite import SuiteError, parse_scenario
+    import formulations
+
+    try:
+        name, options = parse_scenario(f"{scenario}[{key}={text}]", "--scenario")
+    except SuiteError as exc:
+        assert "\n" not in str(exc)
+        return
+    try:
+        formulations.get(name).build(options)
+    except ProblemError as exc:
+        assert "\n" not in str(exc)

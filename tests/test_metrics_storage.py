@@ -76,7 +76,8 @@ def test_store_appends_atomically_and_keeps_the_contract(tmp_path):
     assert not [f for f in os.listdir(tmp_path) if f.endswith(".tmp")]
     traj = store.trajectory(rows["run_id"].iloc[0])
     assert len(traj) == rows["n_steps"].iloc[0] + 1
-    # a new store on the same folder continues it
+    # a new store on the same folder continues it (once the first is closed: one writer at a time)
+    store.close()
     again = ResultsStore(tmp_path)
     again.append({"scenario": "x", "solver": "y", "status": "ok", "run_id": "extra"})
     assert len(load_results(tmp_path)) == 3

@@ -257,16 +257,16 @@ def test_missing_columns_mean_missing_figures_not_a_crash(paper_run, tmp_path):
     store = ResultsStore(tmp_path)
     for _, row in rows[rows["scenario"] == "nsb_dynamic"].iterrows():
         frame = pd.read_parquet(paper_run["out"] / "trajectories" / f"{row['run_id']}.parquet")
-        keep = ["t_s", "robot1_x_m", "robot1_y_m", "robot2_x_m"]  # robot 2 without y: not a robot
+        keep = ["t_s", "step_ms", "step_status", "robot1_x_m", "robot1_y_m", "robot2_x_m"]  # robot 2 without y
         store.append(row.to_dict(), frame[keep])
     html = reports.render(tmp_path).read_text()
     page = parse(html)
     section = page.sections["nsb / nsb_dynamic (closed loop)"]
     assert "not drawn" not in html
-    # paths, distance (from the metadata), tracking error (from the references), the snapshots;
-    # no mode figure (no mode columns), no step-time figure (no step_ms)
+    # paths, distance (from the metadata), tracking error (from the references), the snapshots,
+    # the step times (step_ms, which every trajectory has); no mode figure (no mode columns)
     assert section["figures"][:3] == ["Robot paths", "Distance to the nearest obstacle", "Tracking error"]
-    assert "Active composite task" not in section["figures"] and "Per-step solve time" not in section["figures"]
+    assert "Active composite task" not in section["figures"] and "Per-step solve time" in section["figures"]
 
 
 def test_many_robots_show_the_closest_ones(paper_run):
@@ -455,7 +455,7 @@ def test_a_long_run_with_many_robots_stays_under_5_mb(paper_run, tmp_path):
     t = np.arange(n) * 0.05
     store = ResultsStore(tmp_path)
     for _, row in rows[rows["scenario"] == "nsb_static"].iterrows():
-        frame = {"t_s": t}
+        frame = {"t_s": t, "step_ms": np.ones(n), "step_status": ["ok"] * n}
         for i in range(robots):
             frame[f"robot{i + 1}_x_m"] = np.cumsum(rng.normal(0, 0.05, n))
             frame[f"robot{i + 1}_y_m"] = np.cumsum(rng.normal(0, 0.05, n))

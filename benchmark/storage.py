@@ -261,10 +261,12 @@ def inspect_folder(directory: str | os.PathLike, metadata: bool = True) -> Folde
     the report shows such a file as a note)."""
     directory = Path(directory)
     parquet = directory / "results.parquet"
-    for name in ("results.parquet", "results.csv", "trajectories", "metadata.json", "plan.json"):
-        if (directory / name).is_symlink():
-            raise CorruptResults(f"{directory / name}: a symbolic link; this harness writes none. Nothing was changed")
     trajectories = directory / "trajectories"
+    entries = [*directory.iterdir(), *(trajectories.iterdir() if trajectories.is_dir() and not trajectories.is_symlink()
+                                       else ())] if directory.is_dir() else []
+    link = next((p for p in entries if p.is_symlink()), None)
+    if link is not None:  # a log or trajectory written through it would land outside the folder
+        raise CorruptResults(f"{link}: a symbolic link; this harness writes none. Nothing was changed")
     if trajectories.exists() and not trajectories.is_dir():
         raise CorruptResults(f"{trajectories}: a file where the folder of trajectories belongs; nothing was changed")
     if metadata:

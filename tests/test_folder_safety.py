@@ -307,6 +307,18 @@ def test_a_damaged_folder_is_refused_by_resume_and_report_alike(finished, tmp_pa
         {p: t for p, t in before.items() if p.name != ".lock"}
 
 
+def test_a_symbolic_link_in_the_folder_is_refused_and_its_target_untouched(finished, tmp_path):
+    folder = _copy(finished, tmp_path)
+    outside = tmp_path / "outside.txt"
+    outside.write_text("keep me")
+    (folder / "selection.log").unlink()
+    (folder / "selection.log").symlink_to(outside)  # a log appended through it would write outside
+    for args in (["run", "--resume", str(folder)], ["report", str(folder)]):
+        proc = run_cli(*args)
+        assert proc.returncode == 2 and "a symbolic link" in proc.stderr, proc.stderr
+    assert outside.read_text() == "keep me"
+
+
 def test_a_run_whose_trajectory_was_deleted_is_run_again_by_resume(finished, tmp_path):
     folder = _copy(finished, tmp_path)
     lost = sorted((folder / "trajectories").glob("*.parquet"))[0]

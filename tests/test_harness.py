@@ -234,6 +234,9 @@ def test_a_two_worker_dask_local_cluster_gives_the_serial_rows(tmp_path, serial_
     _same_rows(pd.DataFrame(json_rows(proc)).set_index("run_id").sort_index(), serial_rows)
     meta = json.loads((tmp_path / "metadata.json").read_text())
     assert meta["scheduler"] == "local" and meta["jobs"] == 2
+    resume = run_cli("run", "--resume", str(tmp_path), "--scheduler", "local", "--jobs", "2", "--no-report")
+    assert resume.returncode == 0, resume.stderr  # nothing left to run; a quiet shutdown of the cluster
+    assert "Traceback" not in resume.stderr and "CommClosedError" not in resume.stderr, resume.stderr
 
 
 def test_an_existing_dask_cluster_by_address_gives_the_serial_rows(tmp_path, serial_rows):

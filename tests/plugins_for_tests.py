@@ -182,6 +182,31 @@ class SleepySolver(Solver):
         return _Fault(problem, lambda: time.sleep(self.options.seconds))
 
 
+@dataclass(frozen=True)
+class WaitingOptions:
+    flag: str = ""
+    max_wait_s: float = 120.0
+
+
+class WaitingSolver(Solver):
+    """Waits until the file ``flag`` exists (at most ``max_wait_s``), then applies the first mode:
+    a run that lasts exactly as long as a test needs it to."""
+
+    name = "waiting"
+    Options = WaitingOptions
+
+    def compile(self, problem):
+        import os
+        import time
+
+        def wait():
+            deadline = time.monotonic() + self.options.max_wait_s
+            while not os.path.exists(self.options.flag) and time.monotonic() < deadline:
+                time.sleep(0.05)
+
+        return _Fault(problem, wait)
+
+
 # ----------------------------------------------------------------- problem plugins, seeds, notices
 
 def small_problem(n_intervals: int = 6, v_max_mps: float = 1.0, horizon_s: float = 0.6):

@@ -69,8 +69,8 @@ def _copy(folder: Path, tmp_path: Path) -> Path:
 
 # ----------------------------------------------------------------------------- locks
 def test_a_second_writer_is_refused_naming_the_first_and_no_row_is_lost(tmp_path):
-    out = tmp_path / "out"
-    first = _cli_process("run", *QUICK, "--out", str(out))
+    out, flag = tmp_path / "out", tmp_path / "go"
+    first = _cli_process("run", *QUICK, "--solver", f"plugins_for_tests:WaitingSolver[flag={flag}]", "--out", str(out))
     pid = _wait_for_lock(out)
     assert pid == first.pid
     second = run_cli("run", *QUICK, "--solver", "sur", "--out", str(out))
@@ -79,19 +79,23 @@ def test_a_second_writer_is_refused_naming_the_first_and_no_row_is_lost(tmp_path
     assert second.stderr.count("\n") == 1
     resume = run_cli("run", "--resume", str(out))
     assert resume.returncode == 2 and f"pid {first.pid}" in resume.stderr  # a running folder is not resumed
+    flag.write_text("go")  # the first writer's runs may finish now
     _, err = first.communicate(timeout=300)
     assert first.returncode == 0, err
     rows = load_results(out)
-    assert len(rows) == 3 and set(rows["status"]) == {"ok"} and rows["run_id"].is_unique  # all of the first's
+    assert len(rows) == 4 and set(rows["status"]) == {"ok"} and rows["run_id"].is_unique  # all of the first's
     again = run_cli("run", *QUICK, "--solver", "sur", "--out", str(out))  # the lock ended with its process
     assert again.returncode == 0, again.stderr
-    assert len(load_results(out)) == 4
+    assert len(load_results(out)) == 5
 
 
 def test_the_lock_of_a_killed_writer_is_taken_over(tmp_path):
     out = tmp_path / "out"
     proc = _cli_process("run", *QUICK, "--out", str(out))
     _wait_for_lock(out)
+    deadline = time.monotonic() + 60
+    while not (out / "plan.json").exists() and time.monotonic() < deadline:  # killed mid-run, not before its plan
+        time.sleep(0.02)
     os.kill(proc.pid, signal.SIGKILL)
     proc.wait(timeout=60)
     assert json.loads((out / ".lock").read_text())["pid"] == proc.pid  # its note is left behind

@@ -230,16 +230,22 @@ def _open_store(directory: Path, command: str) -> ResultsStore:
 def _cmd_run(args: argparse.Namespace) -> int:
     plan = _plan(args)
     executor = _executor(args)
-    if plan.directory.exists():
-        _open_store(plan.directory, "").close()  # a damaged or busy folder stops here, before a cluster starts
-    with executor:  # Dask: started or reached here; SchedulerError before anything is written
-        with _open_store(plan.directory, " ".join([PROG, *plan.argv])) as store:
+    command = " ".join([PROG, *plan.argv])
+    # an existing folder is locked and checked before a cluster starts; a new one is made only
+    # once the cluster answered (nothing is written before that)
+    store = _open_store(plan.directory, command) if plan.directory.exists() else None
+    try:
+        with executor:  # Dask: started or reached here; SchedulerError before anything is written
+            store = store or _open_store(plan.directory, command)
             if plan.resume and store.missing_trajectories:
                 n = len(store.missing_trajectories)
                 print(f"{PROG}: {n} stored run{'s' if n > 1 else ''} lost {'their' if n > 1 else 'its'} trajectory "
                       f"file (first: {store.missing_trajectories[0]}): running {'them' if n > 1 else 'it'} again",
                       file=sys.stderr)
             return _execute(args, plan, executor, store)
+    finally:
+        if store is not None:
+            store.close()
 
 
 def _execute(args: argparse.Namespace, plan: RunPlan, executor, store: ResultsStore) -> int:

@@ -304,15 +304,22 @@ def import_path(path: str):
         raise PathNotFound(f"could not be imported: module {module!r} has no attribute {attr!r}") from None
 
 
+def import_as(path: str, kind: str, not_found: type[Exception], broken: type[Exception]) -> Any:
+    """:func:`import_path` with its two failures as the caller's exceptions (``kind 'path' ...``):
+    ``not_found`` for a module or attribute that does not exist (the user's mistake), ``broken``
+    for a module that raises while importing (a broken plugin)."""
+    try:
+        return import_path(path)
+    except PathNotFound as exc:
+        raise not_found(f"{kind} {path!r} {exc}") from None
+    except PathBroken as exc:
+        raise broken(f"{kind} {path!r} {exc}") from None
+
+
 def _import_path(path: str) -> Scenario:
     """``module:function``: a module or attribute that does not exist is a usage error
     (ProblemError); a module that exists but raises while importing is a broken plugin."""
-    try:
-        fn = import_path(path)
-    except PathNotFound as exc:
-        raise ProblemError(f"scenario {path!r} {exc}") from None
-    except PathBroken as exc:
-        raise ProblemPluginError(f"scenario {path!r} {exc}") from None
+    fn = import_as(path, "scenario", ProblemError, ProblemPluginError)
     if not callable(fn):
         raise ProblemError(f"scenario {path!r} is {type(fn).__name__}, not a callable returning a Problem")
     return _describe(path, fn, path)

@@ -15,7 +15,7 @@ from functools import lru_cache
 from importlib.metadata import entry_points
 from typing import Any
 
-from formulations.registry import PathBroken, PathNotFound, import_path
+from formulations.registry import import_as
 from formulations.spec import SpecError
 from formulations.spec import parse_spec as spec_parser
 
@@ -56,12 +56,7 @@ def _load(name: str, ep) -> type[Solver]:
 def _import_path(path: str) -> type[Solver]:
     """``module:Class``: a module or attribute that does not exist is a usage error (SolverError);
     a module that exists but raises while importing is a broken plugin (PluginError)."""
-    try:
-        cls = import_path(path)
-    except PathNotFound as exc:
-        raise SolverError(f"solver {path!r} {exc}") from None
-    except PathBroken as exc:
-        raise PluginError(f"solver {path!r} {exc}") from None
+    cls = import_as(path, "solver", SolverError, PluginError)
     if not (isinstance(cls, type) and issubclass(cls, Solver)):
         raise SolverError(f"solver {path!r} is not a subclass of solvers.Solver")
     return cls

@@ -1,0 +1,285 @@
+"""``nsb_crossing_<n>``: n robots crossing a field in lanes through seeded static and moving obstacles
+(the generator :func:`generate_crossing` and the problem :func:`build_crossing`); h = 2 per robot, or
+h = 3 with the inter-robot collision task. See :mod:`formulations.nsb_extended`."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields
+
+import casadi as ca
+import numpy as np
+
+from . import limits
+from .nsb import collision_task, composite_tasks, distance, motion_task, obstacle_task
+from .limits import check_count
+from .nsb_paper import MODE_NAMES as PAPER_MODE_NAMES
+from .nsb_paper import PARAMS_PER_ROBOT, Obstacle, logic_rule
+from .nsb_supervisor import FiniteStateSupervisor, Threat, threat_function
+from .nsb_field import (NEIGHBOUR_PARAMS, PREDICTORS, RULES, FieldWorld, check_bool, check_int, check_positive,
+                        clearances_outputs, with_overrides, mode_description, mode_name, preference_costs)
+from .problem import Agent, ModeGroup, PathConstraint, Problem, ProblemError
+
+# ----------------------------------------------------------------------------- crossing: generator
+
+
+@dataclass(frozen=True)
+class CrossingParams:
+    """The crossing scenario: n robots, west to east in lanes, through static and moving obstacles.
+
+    Robot i starts at (0, i * lane_spacing_m) and follows the reference (1 + speed t, y_i) (the
+    paper's 1 m lead). Static obstacles: ``static_per_robot * n`` (at least one) uniform in the
+    field x in [4, L - 4] m, y within the lanes, at least ``min_obstacle_gap_m`` apart. Moving
+    obstacles: ``moving_per_robot * n`` (at least one), each on a vertical line x in [6, L - 6] m at
+    a speed in ``moving_speed_mps`` (up or down), timed to be within the lanes when the robots reach
+    its line. All drawn from ``seed``.
+    """
+
+    n_robots: int = 3
+    seed: int = 0
+    field_length_m: float = 24.0
+    lane_spacing_m: float = 2.0
+    speed_mps: float = 2.0
+    static_per_robot: float = 1.0
+    moving_per_robot: float = 0.2
+    moving_speed_mps: tuple[float, float] = (0.8, 2.0)
+    min_obstacle_gap_m: float = 3.0
+    safe_distance_m: float = 1.0
+    robot_safe_distance_m: float = 1.0
+    sensing_radius_m: float = 1.5
+    noise_std_m: float = 0.0
+    noise_seed: int | None = None       # None: the layout seed
+    robots_as_obstacles: bool = True    # h = 2: the other robots are sensed like obstacles
+    robot_task: bool = False            # h = 3: inter-robot collision task on the neighbour's state
+    projection: str = "nested"          # composition of h = 3 composites (nested eq. 5 or augmented)
+    lambda_obstacle: float = 15.0
+    lambda_motion: float = 13.0
+    lambda_robot: float = 15.0
+    tracking_weight: float = 1.0
+    slack_weight: float = 100.0
+    preference_weight: float = 1e-3
+    predictor: str = "static"
+    integrator: str = "euler"
+    horizon_s: float = 2.0
+    n_intervals: int = 40
+    t_final_s: float = 12.0
+    rule: str = "fsm"
+    hysteresis_m: float = 0.2
+    max_switches: int | None = 2
+
+    def __post_init__(self) -> None:
+        check_int("n_robots", self.n_robots, 1)
+        check_count("n_robots", self.n_robots, limits.MAX_ROBOTS, "MAX_ROBOTS")
+        check_int("seed", self.seed, 0)
+        check_bool(self, ("robots_as_obstacles", "robot_task"))
+        if self.noise_seed is not None:
+            check_int("noise_seed", self.noise_seed, 0)
+        check_int("n_intervals", self.n_intervals, 1)
+        if self.max_switches is not None:
+            check_int("max_switches", self.max_switches, 0)
+        check_positive(self, ("field_length_m", "lane_spacing_m", "speed_mps", "min_obstacle_gap_m", "safe_distance_m",
+                               "robot_safe_distance_m", "sensing_radius_m", "lambda_obstacle", "lambda_motion",
+                               "lambda_robot", "horizon_s", "t_final_s"))
+        check_positive(self, ("static_per_robot", "moving_per_robot", "noise_std_m", "tracking_weight", "slack_weight",
+                               "preference_weight", "hysteresis_m"), allow_zero=True)
+        check_count("obstacles ((static_per_robot + moving_per_robot) * n_robots)",
+                    (self.static_per_robot + self.moving_per_robot) * self.n_robots, limits.MAX_OBSTACLES,
+                    "MAX_OBSTACLES")
+        speeds = np.asarray(self.moving_speed_mps, dtype=float) if np.ndim(self.moving_speed_mps) == 1 else np.zeros(0)
+        if speeds.shape != (2,) or not np.isfinite(speeds).all() or not 0 < speeds[0] <= speeds[1]:
+            raise ProblemError(f"moving_speed_mps: expected (low, high) with 0 < low <= high, got {self.moving_speed_mps!r}")
+        if self.field_length_m < 14.0:
+            raise ProblemError(f"field_length_m: must be >= 14 m (obstacles are placed 4-6 m from the edges), "
+                               f"got {self.field_length_m!r}")
+        if self.predictor not in PREDICTORS:
+            raise ProblemError(f"predictor: unknown predictor {self.predictor!r} (known: {', '.join(PREDICTORS)})")
+        if self.rule not in RULES:
+            raise ProblemError(f"rule: unknown rule {self.rule!r} (known: {', '.join(RULES)})")
+        if self.rule == "paper" and self.robot_task:
+            raise ProblemError("rule: the paper's rule knows two tasks; with robot_task=True use rule='fsm'")
+        if self.projection not in ("nested", "augmented"):
+            raise ProblemError(f"projection: unknown projection {self.projection!r} (known: nested, augmented)")
+
+
+@dataclass(frozen=True)
+class CrossingLayout:
+    """A generated crossing: starts and references of the robots, and the obstacles (metres, m/s)."""
+
+    starts_m: tuple[tuple[float, float], ...]
+    reference_starts_m: tuple[tuple[float, float], ...]
+    reference_velocity_mps: tuple[float, float]
+    static_obstacles: tuple[Obstacle, ...]
+    moving_obstacles: tuple[Obstacle, ...]
+
+    @property
+    def obstacles(self) -> tuple[Obstacle, ...]:
+        return (*self.static_obstacles, *self.moving_obstacles)
+
+    def references(self, t_s: np.ndarray) -> np.ndarray:
+        """Reference positions of every robot at the times t_s, shape (n_robots, len(t_s), 2)."""
+        t = np.atleast_1d(np.asarray(t_s, float))
+        start = np.asarray(self.reference_starts_m, float)
+        return start[:, None, :] + t[None, :, None] * np.asarray(self.reference_velocity_mps, float)
+
+
+def generate_crossing(params: CrossingParams) -> CrossingLayout:
+    """The seeded layout of a crossing (obstacle positions and timings from ``params.seed``)."""
+    n, s, length = params.n_robots, params.lane_spacing_m, params.field_length_m
+    rng = np.random.default_rng([params.seed, n])
+    lanes = s * np.arange(n)
+    y_low, y_high = -0.5 * s, lanes[-1] + 0.5 * s
+    starts = tuple((0.0, float(y)) for y in lanes)
+    n_static = max(1, int(round(params.static_per_robot * n)))
+    static: list[np.ndarray] = []
+    attempts = 0
+    while len(static) < n_static:
+        attempts += 1
+        if attempts > 200 * n_static:
+            raise ProblemError(f"static_per_robot: cannot place {n_static} obstacles {params.min_obstacle_gap_m} m "
+                               f"apart in the field; lower static_per_robot or min_obstacle_gap_m")
+        candidate = np.array([rng.uniform(4.0, length - 4.0), rng.uniform(y_low, y_high)])
+        if all(np.linalg.norm(candidate - o) >= params.min_obstacle_gap_m for o in static):
+            static.append(candidate)
+    n_moving = max(1, int(round(params.moving_per_robot * n)))
+    moving = []
+    for _ in range(n_moving):
+        x_line = rng.uniform(6.0, length - 6.0)
+        speed = rng.uniform(*params.moving_speed_mps) * rng.choice([-1.0, 1.0])
+        arrival_s = max(x_line - 1.0, 0.0) / params.speed_mps  # when the reference reaches the line
+        y_meet = rng.uniform(y_low, y_high)
+        moving.append(Obstacle((float(x_line), float(y_meet - speed * arrival_s)), (0.0, float(speed))))
+    return CrossingLayout(
+        starts_m=starts,
+        reference_starts_m=tuple((1.0, float(y)) for y in lanes),
+        reference_velocity_mps=(float(params.speed_mps), 0.0),
+        static_obstacles=tuple(Obstacle((float(o[0]), float(o[1]))) for o in static),
+        moving_obstacles=tuple(moving),
+    )
+
+
+# ----------------------------------------------------------------------------- crossing: problem
+
+
+def build_crossing(n_robots: int = 3, params: CrossingParams | None = None, scenario: str | None = None,
+                   **overrides) -> Problem:
+    """``nsb_crossing_<n>``: n robots crossing the field (see :class:`CrossingParams` for the overrides)."""
+    prm = with_overrides(params or CrossingParams(), {"n_robots": n_robots, **overrides})
+    return build_crossing_from_params(prm, scenario or f"nsb_crossing_{prm.n_robots}")
+
+
+@dataclass
+class _CrossingRobot:
+    """One robot's share of the crossing problem: its mode fields and names, cost, soft rows and outputs."""
+
+    mode_dynamics: list
+    names: list
+    descriptions: list
+    safe_field: ca.SX        # the field of its safe mode (for the FSM supervisor's approach test)
+    cost: ca.SX
+    soft_obstacle: ca.SX
+    soft_robot: ca.SX | None
+    d_obstacle: ca.SX
+    seen: ca.SX
+    tracking: ca.SX
+    clearance: list          # obstacle (and neighbour) clearance
+    threat_seen: list
+
+
+def _crossing_robot(i: int, prm: CrossingParams, layout, world: FieldWorld, p: ca.SX, t: ca.SX,
+                    positions: list, safe_mode: str) -> _CrossingRobot:
+    """Robot i's tasks (obstacle, optional neighbour collision, motion), their composite modes and terms."""
+    n, k_par, k6 = prm.n_robots, world.params_per_robot, len(PARAMS_PER_ROBOT)
+    pos = positions[i]
+    pi = p[k_par * i: k_par * (i + 1)]
+    obstacle = pi[0:2] + pi[2:4] * (t - pi[5])
+    seen = pi[4]
+    reference = ca.DM(layout.reference_starts_m[i]) + ca.DM(layout.reference_velocity_mps) * t
+    tasks = [obstacle_task(pos, obstacle, prm.safe_distance_m, prm.lambda_obstacle, activation=seen)]
+    d_obstacle = distance(pos, obstacle)
+    clearance, threat_seen, soft_robot = [d_obstacle - prm.safe_distance_m], [seen], None
+    if prm.robot_task:
+        neighbour_seen = pi[k6]
+        k_hot = k6 + len(NEIGHBOUR_PARAMS)
+        neighbour = sum((pi[k_hot + j] * positions[j] for j in range(n) if j != i), pi[k6 + 1: k6 + 3])
+        tasks.append(collision_task(pos, neighbour, pos, prm.robot_safe_distance_m, prm.lambda_robot,
+                                    activation=neighbour_seen))
+        d_robot = distance(pos, neighbour)
+        clearance.append(d_robot - prm.robot_safe_distance_m)
+        threat_seen.append(neighbour_seen)
+        soft_robot = neighbour_seen * (d_robot - prm.robot_safe_distance_m)
+    tasks.append(motion_task(pos, reference, t, prm.lambda_motion))
+    fields, names, descriptions, safe_field = [], [], [], ca.SX.zeros(2 * n)
+    for order, velocity in composite_tasks(tasks, prm.projection):
+        name = PAPER_MODE_NAMES[order] if len(tasks) == 2 else mode_name(order)
+        field_i = ca.SX.zeros(2 * n)
+        field_i[2 * i: 2 * i + 2] = velocity
+        fields.append(field_i)
+        names.append(name)
+        descriptions.append(mode_description(order))
+        if name == safe_mode:
+            safe_field = safe_field + field_i
+    error = reference - pos
+    return _CrossingRobot(fields, names, descriptions, safe_field, prm.tracking_weight * ca.dot(error, error),
+                          seen * (d_obstacle - prm.safe_distance_m), soft_robot, d_obstacle, seen,
+                          ca.norm_2(error), clearance, threat_seen)
+
+
+def build_crossing_from_params(prm: CrossingParams, scenario: str = "custom") -> Problem:
+    """The crossing problem of ``prm``: per-robot mode groups, separable unless ``robot_task``."""
+    layout = generate_crossing(prm)
+    n = prm.n_robots
+    world = FieldWorld(layout.obstacles, n, prm.sensing_radius_m, prm.predictor, prm.noise_std_m,
+                       prm.seed if prm.noise_seed is None else prm.noise_seed,
+                       robots_as_obstacles=prm.robots_as_obstacles and not prm.robot_task,
+                       neighbour_slots=prm.robot_task)
+    t = ca.SX.sym("t")
+    x = ca.SX.sym("x", 2 * n)
+    p = ca.SX.sym("p", world.n_params)
+    positions = [x[2 * i: 2 * i + 2] for i in range(n)]
+    if prm.robot_task:
+        safe_mode, threats = "MOR", (Threat("obstacle near", "ORM"), Threat("robot near", "ROM"))
+    else:
+        safe_mode, threats = "B", (Threat("obstacle near", "A"),)
+    preference = (safe_mode, *(th.mode for th in threats))
+    robots = [_crossing_robot(i, prm, layout, world, p, t, positions, safe_mode) for i in range(n)]
+    mode_dynamics = [f for r in robots for f in r.mode_dynamics]
+    mode_costs = [c for r in robots for c in preference_costs(r.names, preference, prm.preference_weight)]
+    groups = [ModeGroup(f"robot{i + 1}", tuple(r.names), tuple(r.descriptions)) for i, r in enumerate(robots)]
+    agents = [Agent(f"robot{i + 1}", (2 * i, 2 * i + 1), i, world.robot_parameters(i)) for i in range(n)]
+    cost = sum((r.cost for r in robots), ca.SX(0))
+    soft_obstacle = [r.soft_obstacle for r in robots]
+    soft_robot = [r.soft_robot for r in robots if r.soft_robot is not None]
+    distances, seen_all, tracking = [r.d_obstacle for r in robots], [r.seen for r in robots], [r.tracking for r in robots]
+    clearance = [c for r in robots for c in r.clearance]
+    threat_seen = [s_ for r in robots for s_ in r.threat_seen]
+    safe_velocity = sum((r.safe_field for r in robots), ca.SX.zeros(2 * n))
+    distance_out = clearances_outputs(distances, seen_all)
+    constraints = [PathConstraint("safe_distance", ca.vertcat(*soft_obstacle), soft=True, slack_weight=prm.slack_weight)]
+    if prm.robot_task:
+        robot_distance = [c + prm.robot_safe_distance_m for c in clearance[1::2]]
+        distance_out = ca.vertcat(distance_out, clearances_outputs(robot_distance, threat_seen[1::2]))
+        constraints.append(PathConstraint("robot_distance", ca.vertcat(*soft_robot), soft=True,
+                                          slack_weight=prm.slack_weight))
+    if prm.rule == "paper":
+        rule = logic_rule
+    else:
+        rule = FiniteStateSupervisor(safe_mode, threats, threat_function(
+            x, p, t, ca.vertcat(*clearance), ca.vertcat(*threat_seen), safe_velocity), prm.hysteresis_m)
+    dt = prm.horizon_s / prm.n_intervals
+    x0 = np.asarray(layout.starts_m, float).reshape(-1)
+    return Problem(
+        name="nsb", scenario=scenario, x=x, w=ca.SX.sym("w", len(mode_dynamics)), t=t, p=p,
+        mode_dynamics=mode_dynamics, mode_groups=groups,
+        state_names=[f"robot{i + 1}_{c}_m" for i in range(n) for c in "xy"],
+        parameter_names=world.parameter_names(), x0=x0, p_default=world.measure(0.0, x0, {}),
+        horizon_s=prm.horizon_s, n_intervals=prm.n_intervals, t_final_s=prm.t_final_s,
+        stage_cost=cost, terminal_cost=dt * cost, mode_costs=mode_costs, path_constraints=constraints,
+        outputs={"distance": distance_out, "tracking_error": ca.vertcat(*tracking)},
+        agents=agents, rule=rule, environment=world, integrator=prm.integrator,
+        plant_integrator="euler", plant_substeps=1, max_switches=prm.max_switches,
+        description=f"{n} robots crossing a field, h = {3 if prm.robot_task else 2} tasks "
+                    f"(M = {6 if prm.robot_task else 2} modes per robot), seed {prm.seed}",
+        metadata={"params": prm, "layout": layout, "safe_distance_m": prm.safe_distance_m,
+                  "sensing_radius_m": prm.sensing_radius_m, "references": layout.references,
+                  "obstacles": [(o.position_m, o.velocity_mps) for o in layout.obstacles],
+                  "supervisor": rule},
+    )

@@ -16,7 +16,7 @@ first agent, so that the sub-problems' objectives sum to the problem's objective
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any, cast
 
 import casadi as ca
@@ -41,6 +41,17 @@ class SubProblem:
     parameters: np.ndarray  # full-p index of each sub-problem parameter (own, then shared)
     soft_rows: np.ndarray  # full soft-constraint row of each sub-problem soft row
     hard_rows: np.ndarray  # full hard-constraint row of each sub-problem hard row
+    constants: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    """Values of the sub-problem's last parameters, the numbers lifted out of its expressions
+    (:func:`formulations.shapes.share_shapes`); empty when none were."""
+    shape: int = -1
+    """Agents with the same shape (>= 0) have identical NLP functions (-1: not determined)."""
+
+    def local_parameters(self, p: np.ndarray) -> np.ndarray:
+        """The sub-problem's parameter vector from the full problem's ``p``: the agent's entries,
+        then its lifted constants."""
+        own = np.asarray(p, float)[self.parameters]
+        return np.concatenate([own, self.constants]) if self.constants.size else own
 
 
 MAX_TERMS = 10_000
@@ -80,37 +91,34 @@ def additive_terms(expr: ca.SX | float) -> list[ca.SX]:
     return out
 
 
-def _own_symbols(problem: Problem, agent: Agent) -> ca.SX:
-    group = problem.group_slices[agent.mode_group]
-    return ca.vertcat(
-        *[problem.x[i] for i in agent.states],
-        problem.w[group],
-        *[problem.u[i] for i in agent.controls],
-        *[problem.p[i] for i in agent.parameters],
-    )
+class _Owners:
+    """Which agent owns which symbol (states, modes, controls, parameters), for the owners of an expression."""
+
+    def __init__(self, problem: Problem):
+        self.count = len(problem.agents)
+        self._owner = problem.symbol_owners()
+
+    def of(self, expr: ca.SX) -> set[int]:
+        """Agents whose variables a (scalar or column) expression depends on."""
+        return {a for a in (self._owner.get(s.element_hash()) for s in ca.symvar(ca.SX(expr))) if a is not None}
 
 
-def _owners(expr: ca.SX, own: Sequence[ca.SX]) -> set[int]:
-    """Agents whose variables a (scalar or column) expression depends on."""
-    return {a for a, mine in enumerate(own) if mine.numel() and ca.depends_on(expr, mine)}
-
-
-def _split_rows(label: str, expr: ca.SX, own: Sequence[ca.SX]) -> list[list[int]]:
+def _split_rows(label: str, expr: ca.SX, own: _Owners) -> list[list[int]]:
     """Row indices of ``expr`` per agent; rows that depend on no agent go to the first agent."""
-    rows: list[list[int]] = [[] for _ in own]
+    rows: list[list[int]] = [[] for _ in range(own.count)]
     for r in range(expr.numel()):
-        owners = _owners(expr[r], own)
+        owners = own.of(expr[r])
         if len(owners) > 1:
             raise DecompositionError(f"{label} row {r} couples agents {sorted(owners)}")
         rows[min(owners) if owners else 0].append(r)
     return rows
 
 
-def _split_cost(label: str, expr: ca.SX | float, own: Sequence[ca.SX]) -> list[ca.SX]:
+def _split_cost(label: str, expr: ca.SX | float, own: _Owners) -> list[ca.SX]:
     """A scalar cost as one sum per agent (terms of no agent go to the first)."""
-    parts: list[ca.SX] = [ca.SX(0.0) for _ in own]
+    parts: list[ca.SX] = [ca.SX(0.0) for _ in range(own.count)]
     for term in additive_terms(expr):
-        owners = _owners(term, own)
+        owners = own.of(term)
         if len(owners) > 1:
             raise DecompositionError(f"{label}: the term {str(term)[:80]} couples agents {sorted(owners)}")
         a = min(owners) if owners else 0
@@ -119,12 +127,12 @@ def _split_cost(label: str, expr: ca.SX | float, own: Sequence[ca.SX]) -> list[c
 
 
 def _split_constraints(
-    label: str, constraints: Sequence[PathConstraint], own: Sequence[ca.SX], problem: Problem
+    label: str, constraints: Sequence[PathConstraint], own: _Owners, problem: Problem
 ) -> tuple[list[list[PathConstraint]], list[list[tuple[bool, int]]]]:
     """Each constraint's rows per agent, and for every agent's rows (soft?, full row index) in order.
     A mode-dependent row belongs to the agents of its variables and of its mode (w_j g)."""
-    per_agent: list[list[PathConstraint]] = [[] for _ in own]
-    origin: list[list[tuple[bool, int]]] = [[] for _ in own]
+    per_agent: list[list[PathConstraint]] = [[] for _ in range(own.count)]
+    origin: list[list[tuple[bool, int]]] = [[] for _ in range(own.count)]
     offsets = {True: 0, False: 0}
     for c, con in enumerate(constraints):
         owned = con.expr if con.mode is None else con.expr * problem.w[problem.global_mode_index(con.mode)]
@@ -197,19 +205,19 @@ def _shared_parameters(problem: Problem) -> list[int]:
     return [i for i in range(problem.np_) if i not in set(owned_params)]
 
 
-def _check_mode_costs(problem: Problem, own: Sequence[ca.SX]) -> None:
+def _check_mode_costs(problem: Problem, own: _Owners) -> None:
     """Each mode's cost depends on the variables of the agent that owns the mode only."""
     mode_owner = np.empty(problem.nw, dtype=int)
     for a, agent in enumerate(problem.agents):
         mode_owner[problem.group_slices[agent.mode_group]] = a
     assert problem.mode_costs is not None  # Problem.__post_init__ sets it
     for j, cost in enumerate(problem.mode_costs):
-        owners = _owners(cost, own)
+        owners = own.of(cost)
         if owners - {int(mode_owner[j])}:
             raise DecompositionError(f"mode_costs[{j}]: depends on the variables of agents {sorted(owners)}")
 
 
-def _split_problem(problem: Problem, own: Sequence[ca.SX]) -> _Split:
+def _split_problem(problem: Problem, own: _Owners) -> _Split:
     """Stage and terminal costs into per-agent sums, path and terminal constraints into per-agent rows."""
     stage = _split_cost("stage_cost", problem.stage_cost, own)
     terminal = _split_cost("terminal_cost", problem.terminal_cost, own)
@@ -301,7 +309,7 @@ def decompose(problem: Problem) -> list[SubProblem]:
     dynamics rows, constraint rows and cost terms, split by owner.
     """
     shared = _shared_parameters(problem)
-    own = [_own_symbols(problem, a) for a in problem.agents]
+    own = _Owners(problem)
     _check_mode_costs(problem, own)
     split = _split_problem(problem, own)
     return [_sub_problem(problem, a, agent, shared, split) for a, agent in enumerate(problem.agents)]

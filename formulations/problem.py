@@ -558,24 +558,15 @@ class Problem:
         if (owner_x < 0).any():
             return f"state {self.state_names[int(np.argmax(owner_x < 0))]} belongs to no agent"
 
-        def own(agent: Agent) -> ca.SX:
-            group = self.group_slices[agent.mode_group]
-            return ca.vertcat(
-                *[self.x[i] for i in agent.states],
-                self.w[group],
-                *[self.u[i] for i in agent.controls],
-                *[self.p[i] for i in agent.parameters],
-            )
+        owner = self.symbol_owners()
+        variables = {s.element_hash() for s in ca.symvar(ca.vertcat(self.x, self.w, self.u, self.p))}
 
-        def others(agent: Agent) -> ca.SX:
-            mine = own(agent)
-            return ca.vertcat(
-                *[s for s in ca.symvar(ca.vertcat(self.x, self.w, self.u, self.p)) if not ca.depends_on(mine, s)]
-            )
+        def depends(expr: ca.SX) -> set:
+            """The owners (agent index, or None for no agent) of the variables ``expr`` depends on."""
+            return {owner.get(h) for h in (s.element_hash() for s in ca.symvar(expr)) if h in variables}
 
-        for agent in self.agents:
-            foreign = others(agent)
-            if foreign.numel() and ca.depends_on(self.xdot_expr[list(agent.states)], foreign):
+        for a, agent in enumerate(self.agents):
+            if depends(self.xdot_expr[list(agent.states)]) - {a}:
                 return f"the dynamics of {agent.name} depend on another agent's variables"
         rows = [c.expr for c in [*self.path_constraints, *self.terminal_constraints]] + [
             ca.gradient(self.stage_cost, self.x),
@@ -583,12 +574,21 @@ class Problem:
         ]
         for expr in rows:
             for r in range(expr.numel()):
-                owners = {a for a, agent in enumerate(self.agents) if ca.depends_on(expr[r], own(agent))}
+                owners = depends(expr[r]) - {None}
                 if len(owners) > 1:
                     return "a cost or constraint term couples agents " + ", ".join(
                         self.agents[a].name for a in sorted(owners)
                     )
         return ""
+
+    def symbol_owners(self) -> dict[int, int]:
+        """The agent (index) owning each state, mode, control and parameter, by ``element_hash``."""
+        owner: dict[int, int] = {}
+        for a, agent in enumerate(self.agents):
+            modes = ca.vertsplit(self.w[self.group_slices[agent.mode_group]])
+            mine = [*(self.x[i] for i in agent.states), *modes, *(self.u[i] for i in agent.controls)]
+            owner.update({s.element_hash(): a for s in [*mine, *(self.p[i] for i in agent.parameters)]})
+        return owner
 
     def with_changes(self, **changes) -> Problem:
         """A copy with some fields replaced, validated again (e.g. ``with_changes(n_intervals=20)``)."""

@@ -565,20 +565,25 @@ def test_scaling_tool_writes_table_csv_and_figure(tmp_path):
                 "--t-final",
                 "0.1",
                 "--configs",
-                "fast,paper",
+                "serial,interpreted,paper",
+                "--paper-up-to",
+                "2",
             ]
         )
         == 0
     )
     frame = __import__("pandas").read_csv(tmp_path / "fast_mpc_scaling.csv")
     assert sorted(zip(frame["config"], frame["robots"], frame["N"])) == [
-        ("fast", 1, 60),
-        ("fast", 2, 60),
-        ("fast", 3, 8),
+        ("interpreted", 1, 60),
+        ("interpreted", 2, 60),
+        ("interpreted", 3, 8),
         ("paper", 1, 60),
         ("paper", 2, 60),
-        ("paper", 3, 8),
+        ("serial", 1, 60),
+        ("serial", 2, 60),
+        ("serial", 3, 8),
     ]
+    assert frame["same_as_interpreted"].all()  # the interpreted run against itself, and the others' plans
     assert (frame["status"] == "ok").all() and (frame["n_steps"] == 2).all()
     assert (tmp_path / "fast_mpc_scaling.svg").read_text().lstrip().startswith("<?xml")
     assert (tmp_path / "fast_mpc_scaling.png").stat().st_size > 1000

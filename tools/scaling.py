@@ -2,22 +2,25 @@
 
 ``python -m tools.scaling --out docs/`` runs closed loops of ``nsb_crossing_<n>`` (n robots
 crossing a field through static and moving obstacles, :mod:`formulations.nsb_extended`) for
-n = 3, 10, 30 at N = 60 intervals of 50 ms (T = 3 s, the paper's), and for N = 20, 60, 120 at
-n = 3 (same 50 ms intervals: T = 1, 3, 6 s), each with several ``sur`` configurations:
+n = 3, 10, 30, 100 at N = 60 intervals of 50 ms (T = 3 s, the paper's), and for N = 20, 60, 120
+at n = 3 (same 50 ms intervals: T = 1, 3, 6 s), each with several ``sur`` configurations:
 
-- ``fast``: the default ``sur``: one NLP per robot (Remark 2), fatrop, shifted warm start, with
-  its NLP functions interpreted (``jit=off``): ``jit=auto`` compiles the 3-robot problems but
-  not the 10- and 30-robot ones (too much C), which would bend the growth curves;
-- ``centralized``: the same, one NLP for all robots (``sur[decompose=false,jit=off]``; by default
-  only up to 10 robots: at 30 one step takes seconds);
+- ``default``: the default ``sur``: one NLP per robot (Remark 2), fatrop, shifted warm start,
+  NLP functions compiled to C (``jit=auto``: one library per robot shape, so at any fleet size),
+  the robots' NLPs of a sample on all cores from 8 robots on (``workers=auto``);
+- ``serial``: the same on one core (``sur[workers=1]``);
+- ``interpreted``: the same on one core with CasADi's interpreter (``sur[jit=off,workers=1]``):
+  the reference every other configuration's plan is compared with (``same_as_interpreted``);
+- ``centralized``: one NLP for all robots (``sur[decompose=false,jit=off]``; by default only up
+  to 10 robots: at 30 one step takes seconds);
 - ``paper``: the paper-faithful baseline (``sur[preset=paper]``: one NLP, Ipopt defaults,
-  unshifted warm start).
+  unshifted warm start; by default up to 30 robots).
 
 It writes ``fast_mpc_scaling.csv`` (one row per run: mean/max/p95 step ms, per robot, compile_s,
-cost, switches, max_violation, status), ``fast_mpc_scaling.md`` (the same as a Markdown table)
-and the figure ``fast_mpc_scaling.svg`` / ``.png`` (mean step ms against robots and against N,
-log-log, with a linear reference). Timings are wall-clock per sampling instant, all robots
-together, as the benchmark's ``mean_step_ms``.
+cost, switches, max_violation, status, same_as_interpreted), ``fast_mpc_scaling.md`` (the same as
+a Markdown table) and the figure ``fast_mpc_scaling.svg`` / ``.png`` (mean step ms against robots
+and against N, log-log, with a linear reference). Timings are wall-clock per sampling instant,
+all robots together, as the benchmark's ``mean_step_ms``.
 """
 
 from __future__ import annotations
@@ -36,7 +39,15 @@ from benchmark.metrics import metrics
 from benchmark.simulate import closed_loop, worst_status
 from benchmark.tables import markdown_grid
 
-CONFIGS = {"fast": "sur[jit=off]", "centralized": "sur[decompose=false,jit=off]", "paper": "sur[preset=paper]"}
+CONFIGS = {
+    "default": "sur",
+    "serial": "sur[workers=1]",
+    "interpreted": "sur[jit=off,workers=1]",
+    "centralized": "sur[decompose=false,jit=off]",
+    "paper": "sur[preset=paper]",
+}
+LIMITED = {"centralized": "centralized_up_to", "paper": "paper_up_to"}
+"""Configurations run only up to a number of robots (they take seconds per step beyond it)."""
 DT_S = 0.05
 """Interval length of every run (20 Hz, the paper's): the horizon grows with N."""
 
@@ -53,8 +64,8 @@ def crossing(n_robots: int, n_intervals: int, t_final_s: float):
     return build_crossing(n_robots, scenario=name, **overrides)
 
 
-def run_one(problem, spec: str) -> dict:
-    """One closed loop of ``spec`` on ``problem``: the row of the scaling table."""
+def run_one(problem, spec: str) -> tuple[dict, np.ndarray]:
+    """One closed loop of ``spec`` on ``problem``: the row of the scaling table, and the applied plan."""
     name, options = solvers.parse_spec(spec)
     start = time.perf_counter()
     compiled = solvers.create(name, **options).compile(problem)
@@ -79,7 +90,7 @@ def run_one(problem, spec: str) -> dict:
         "switches": row["switches"],
         "max_violation": row["max_violation"],
         "n_steps": row["n_steps"],
-    }
+    }, np.asarray(traj.w)
 
 
 def sweep(
@@ -89,26 +100,33 @@ def sweep(
     t_final_s: float,
     horizon_robots: int = 3,
     centralized_up_to: int = 10,
+    paper_up_to: int = 30,
     progress=print,
 ) -> pd.DataFrame:
-    """All runs: robots at N = 60, then horizons at ``horizon_robots`` robots. ``centralized`` runs
-    only up to ``centralized_up_to`` robots (at 30 robots one step takes seconds)."""
+    """All runs: robots at N = 60, then horizons at ``horizon_robots`` robots. ``centralized`` and
+    ``paper`` run only up to their number of robots. ``same_as_interpreted``: the run applied the
+    interpreted serial run's plan at every sample (NaN when that run is not in the sweep)."""
+    limits = {"centralized_up_to": centralized_up_to, "paper_up_to": paper_up_to}
     cases = [(n, 60) for n in robots] + [
         (horizon_robots, n) for n in horizons if (horizon_robots, n) not in [(r, 60) for r in robots]
     ]
     rows = []
     for n_robots, n_intervals in cases:
         problem = crossing(n_robots, n_intervals, t_final_s)
+        plans = {}
         for label, spec in configs.items():
-            if label == "centralized" and n_robots > centralized_up_to:
+            if label in LIMITED and n_robots > limits[LIMITED[label]]:
                 continue
-            row = {"config": label, **run_one(problem, spec)}
-            rows.append(row)
+            result, plans[label] = run_one(problem, spec)
+            rows.append({"config": label, **result})
             progress(
-                f"{label:12s} robots={n_robots:3d} N={n_intervals:4d}: mean {row['mean_step_ms']:8.2f} ms, "
-                f"max {row['max_step_ms']:8.2f} ms, cost {row['cost']:.4f}, switches {row['switches']}, "
-                f"status {row['status']}"
+                f"{label:12s} robots={n_robots:3d} N={n_intervals:4d}: mean {result['mean_step_ms']:8.2f} ms, "
+                f"max {result['max_step_ms']:8.2f} ms, cost {result['cost']:.4f}, switches {result['switches']}, "
+                f"status {result['status']}"
             )
+        reference = plans.get("interpreted")
+        for row, label in zip(rows[len(rows) - len(plans) :], plans):
+            row["same_as_interpreted"] = np.nan if reference is None else bool(np.array_equal(plans[label], reference))
     return pd.DataFrame(rows)
 
 
@@ -179,6 +197,7 @@ def markdown(frame: pd.DataFrame) -> str:
         "cost",
         "switches",
         "max_violation",
+        "same_as_interpreted",
     ]
     cells = ([f"{v:.4g}" if isinstance(v, float) else str(v) for v in row] for _, row in frame[cols].iterrows())
     return markdown_grid(cols, cells) + "\n"
@@ -197,7 +216,9 @@ def _ints(text: str) -> list[int]:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m tools.scaling", description=__doc__.split("\n")[0])
     parser.add_argument("--out", type=Path, default=Path("results"), help="folder for the CSV, table and figure")
-    parser.add_argument("--robots", type=_ints, default=[3, 10, 30], help="robot counts at N = 60 (default 3,10,30)")
+    parser.add_argument(
+        "--robots", type=_ints, default=[3, 10, 30, 100], help="robot counts at N = 60 (default 3,10,30,100)"
+    )
     parser.add_argument("--horizons", type=_ints, default=[20, 60, 120], help="N at 3 robots (default 20,60,120)")
     parser.add_argument("--t-final", type=float, default=6.0, help="closed-loop length in s (default 6)")
     parser.add_argument(
@@ -208,6 +229,12 @@ def main(argv: list[str] | None = None) -> int:
         type=int,
         default=10,
         help="run the centralized configuration only up to this many robots (default 10)",
+    )
+    parser.add_argument(
+        "--paper-up-to",
+        type=int,
+        default=30,
+        help="run the paper-faithful baseline only up to this many robots (default 30)",
     )
     args = parser.parse_args(argv)
     unknown = [c for c in args.configs.split(",") if c not in CONFIGS]
@@ -226,6 +253,7 @@ def main(argv: list[str] | None = None) -> int:
         configs,
         args.t_final,
         centralized_up_to=args.centralized_up_to,
+        paper_up_to=args.paper_up_to,
         progress=lambda line: print(line, file=sys.stderr, flush=True),
     )
     stem = args.out / "fast_mpc_scaling"

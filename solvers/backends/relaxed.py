@@ -17,7 +17,7 @@ from formulations.problem import Problem
 from ..base import Compiled
 from ..mpc.fast_mpc import WARM_STARTS
 from ..options import DiscretisationOptions, IpoptOptions, TimeLimitOptions
-from ..rounding.sum_up import rounding_error, sur
+from ..rounding.sum_up import sur_groups
 from ..transcription.nlp import NlpResult, RelaxedNlp
 
 __all__ = ["RelaxedNlpCompiled", "RelaxedNlpOptions", "ipopt_options", "round_plan"]
@@ -44,14 +44,8 @@ class RelaxedNlpOptions(DiscretisationOptions, IpoptOptions, TimeLimitOptions):
 
 def round_plan(problem: Problem, w_rel: np.ndarray) -> tuple[np.ndarray, float]:
     """SUR of each SOS1 group of a relaxed plan (N x n_w); returns the binary plan and its eta."""
-    w = np.zeros_like(w_rel)
-    eta = 0.0
-    for sl in problem.group_slices:
-        rel = np.clip(w_rel[:, sl], 0.0, 1.0)
-        rel = rel / rel.sum(axis=1, keepdims=True)
-        w[:, sl] = sur(rel.T, problem.dt_s).T
-        eta = max(eta, rounding_error(rel.T, w[:, sl].T, problem.dt_s))
-    return w, eta
+    starts = np.array([sl.start for sl in problem.group_slices], dtype=np.int64)
+    return sur_groups(w_rel, starts, problem.dt_s)
 
 
 def ipopt_options(options: IpoptOptions, max_wall_time_s: float | None = None) -> dict:

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import os
 from dataclasses import dataclass, fields
 from typing import Any
 
@@ -31,6 +32,7 @@ from formulations.problem import Problem
 
 from ..base import Capabilities, Compiled, Solution, Solver, SolverError
 from ..mpc.fast_mpc import MpcNlp, NlpSettings, part_settings
+from ..mpc.parallel import available_cores
 from ..transcription.jit import jit_mode
 from ..transcription.nlp import RelaxedNlp
 from .relaxed import RelaxedNlpOptions, round_plan
@@ -53,7 +55,10 @@ class SurOptions(RelaxedNlpOptions):
     - cold_start: ``rollout`` (modes uniform, dynamics simulated from x0) or ``hold`` (x at x0);
     - jit: ``auto``, ``on`` (true) or ``off`` (false): the NLP functions compiled to C by the system
       compiler, cached on disk; auto compiles when they are small enough (:mod:`solvers.transcription.jit`);
-    - rti: one SQP step per sample (real-time iteration, QP by ``qpsol``) instead of a converged solve.
+    - rti: one SQP step per sample (real-time iteration, QP by ``qpsol``) instead of a converged solve;
+    - workers: processes that solve the agents' NLPs of a sample at the same time (``auto``: the
+      available cores, when the problem decomposes into at least :data:`AUTO_WORKERS_MIN_AGENTS`
+      agents; 1: one after the other); the results are the same bits (:mod:`solvers.mpc.parallel`).
 
     time_limit_s applies to Ipopt only (fatrop has no time limit).
     """
@@ -68,6 +73,7 @@ class SurOptions(RelaxedNlpOptions):
     jit: bool | str = "auto"  # NLP functions compiled to C: auto (when small enough), on or off
     rti: bool = False  # one SQP step per sample instead of a converged solve
     qpsol: str = "osqp"  # QP solver of the RTI step: osqp, qpoases, qrqp or proxqp
+    workers: int | str = "auto"  # processes for the agents' NLPs of a sample: auto (cores, for fleets) or a number
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -76,6 +82,9 @@ class SurOptions(RelaxedNlpOptions):
         object.__setattr__(self, "jit", jit_mode(self.jit))
         if self.qpsol not in QP_SOLVERS:
             raise ValueError(f"qpsol must be one of {', '.join(QP_SOLVERS)}, got {self.qpsol!r}")
+        workers = self.workers
+        if workers != "auto" and (isinstance(workers, bool) or not str(workers).isdigit() or int(workers) < 1):
+            raise ValueError(f"workers must be auto or an integer >= 1, got {workers!r}")
         self.settings()  # nlp, cold_start, mu_init checked there
 
     def settings(self) -> NlpSettings:
@@ -113,6 +122,25 @@ PRESETS: dict[str, dict[str, Any]] = {
 """What each preset sets (``fast`` is the defaults of :class:`SurOptions`)."""
 
 
+AUTO_WORKERS_MIN_AGENTS = 8
+"""``workers=auto`` solves in parallel from this many agents on: below it, one NLP per core does
+not pay for the pipes (measured: docs/fast_mpc.md)."""
+WORKERS_ENV = "MIOCP_BENCH_WORKERS"
+"""Caps ``workers=auto`` (e.g. 1 when runs already share the cores: ``--jobs``, parallel tests)."""
+
+
+def worker_count(option: int | str, problem: Problem) -> int:
+    """The processes ``workers`` stands for on ``problem`` (auto: the cores, capped by
+    $MIOCP_BENCH_WORKERS, for problems of AUTO_WORKERS_MIN_AGENTS agents or more)."""
+    if option != "auto":
+        return int(option)
+    if len(problem.agents) < AUTO_WORKERS_MIN_AGENTS:
+        return 1
+    cap = os.environ.get(WORKERS_ENV, "").strip()
+    cores = available_cores()
+    return max(1, min(cores, int(cap))) if cap.isdigit() else cores
+
+
 class SurCompiled(Compiled):
     """The relaxed NLP per sample (:class:`~solvers.mpc.fast_mpc.MpcNlp`, or RTI), then SUR per group."""
 
@@ -129,6 +157,7 @@ class SurCompiled(Compiled):
             settings,
             decompose=options.decompose and not free_end,
             part_factory=self._rti_part if options.rti else None,
+            workers=worker_count(options.workers, problem),
         )
         self._choice = self.nlp_choice
         round_plan(problem, np.ones((problem.n_intervals, problem.nw)))  # SUR's compiled kernel loads now

@@ -36,6 +36,7 @@ import numpy as np
 
 from formulations.decompose import SubProblem, decomposition_or_reason
 from formulations.problem import Problem, ProblemError
+from formulations.shapes import share_shapes
 
 from ..base import SolverError
 from ..options import DiscretisationOptions, IpoptOptions, TimeLimitOptions
@@ -43,6 +44,7 @@ from ..transcription import jit as jit_c
 from ..transcription.jit import jit_mode
 from ..transcription.nlp import NlpResult, RelaxedNlp
 from .nlp_choice import Trial, clearly_fatrop, decide, run_trial
+from .parallel import PartPool
 
 NLP_SOLVERS = ("auto", "ipopt", "fatrop")
 WARM_STARTS = ("shift", "previous", "none")
@@ -145,7 +147,7 @@ class WarmStartedNlp:
         """True once :meth:`use_libraries` loaded the solvers from compiled C."""
         self.choice = ""
         """Which NLP solver ``nlp=auto`` chose, and why (empty unless auto; :mod:`solvers.mpc.nlp_choice`)."""
-        self._library, self._made, self._last = None, {}, None
+        self._library, self._made, self._by_start, self._last = None, {}, {}, None
         if settings.cold_start == "rollout":
             self.nlp.build_rollout()  # here, not in the first sample
         if settings.solver == "auto":
@@ -186,11 +188,17 @@ class WarmStartedNlp:
         self.use_settings(self.settings)
 
     def _solver(self, start: str):
-        options = solver_options(self.settings, start)
-        key = (str(self._library), repr(options))
-        if key not in self._made:
-            self._made[key] = self.nlp.create_solver(self.settings.solver, options, self._library)
-        return self._made[key]
+        """The nlpsol of one kind of solve (:data:`STARTS`), made on first use; kinds with the same
+        options share one. Looked up per start, so a solve pays no options comparison."""
+        key = (self._library, self.settings, start)
+        solver = self._by_start.get(key)
+        if solver is None:
+            options = solver_options(self.settings, start)
+            made = (str(self._library), repr(options))
+            if made not in self._made:
+                self._made[made] = self.nlp.create_solver(self.settings.solver, options, self._library)
+            solver = self._by_start[key] = self._made[made]
+        return solver
 
     @property
     def warm(self):
@@ -306,6 +314,61 @@ class WarmStartedNlp:
         return nlp.solve(x0, t0_s, p, guess=guess, lam_x=lam_x, lam_g=lam_g)
 
 
+class SharedShapeNlp:
+    """An agent's NLP solved by the solvers of another agent of its shape (:mod:`formulations.shapes`):
+    their NLP functions are the same, so are their solvers; only the warm start is the agent's own.
+    Built in microseconds instead of a second per agent (a fleet of 100 robots compiles two NLPs)."""
+
+    def __init__(self, base: WarmStartedNlp, problem: Problem):
+        self.base, self.problem = base, problem
+        self._last: NlpResult | None = None
+        self._choice: str | None = None
+
+    @property
+    def nlp(self) -> RelaxedNlp:
+        return self.base.nlp
+
+    @property
+    def settings(self) -> NlpSettings:
+        return self.base.settings
+
+    @property
+    def jit_compiled(self) -> bool:
+        return self.base.jit_compiled
+
+    @property
+    def choice(self) -> str:
+        """Why the NLP solver is the one it is: the base's, unless said otherwise."""
+        return self.base.choice if self._choice is None else self._choice
+
+    @choice.setter
+    def choice(self, value: str) -> None:
+        self._choice = value
+
+    def solve(self, x0: np.ndarray, t0_s: float, p: np.ndarray) -> NlpResult:
+        """The base's solve from this agent's warm start (the base's own is put back afterwards)."""
+        base = self.base
+        own, base._last = base._last, self._last
+        try:
+            res = base.solve(x0, t0_s, p)
+            self._last = base._last
+        finally:
+            base._last = own
+        return res
+
+    def reset(self) -> None:
+        self._last = None
+
+    def warm_up(self) -> None:
+        """Nothing: the base's solvers were warmed up."""
+
+    def jit_sources(self) -> list[tuple[Any, str]]:
+        return []  # the base's libraries serve this agent
+
+    def use_libraries(self, libraries: list) -> None:
+        """Nothing: the base loads the libraries."""
+
+
 NOT_STAGE_WISE = "a constraint couples two stages, e.g. a last-node constraint on the controls"
 
 
@@ -348,9 +411,14 @@ class MpcNlp:
         settings: NlpSettings,
         decompose: bool = True,
         part_factory: Callable[[Problem, NlpSettings], Any] | None = None,
+        workers: int = 1,
+        share: bool = True,
     ):
         """``part_factory(problem, settings)`` builds the solver of one part (default
-        :class:`WarmStartedNlp`; :class:`~solvers.mpc.rti.RtiNlp` for real-time iterations)."""
+        :class:`WarmStartedNlp`; :class:`~solvers.mpc.rti.RtiNlp` for real-time iterations);
+        ``workers`` > 1 solves the parts of a decomposed problem in that many processes
+        (:class:`~solvers.mpc.parallel.PartPool`, forked once the parts are warmed up); ``share``
+        lets agents of one shape use one agent's solvers (:class:`SharedShapeNlp`; default parts only)."""
         self.problem = problem
         self.settings = settings
         make = part_factory or WarmStartedNlp
@@ -359,7 +427,7 @@ class MpcNlp:
         if decompose:
             subs, reason = decomposition_or_reason(problem)
             if subs is not None and len(subs) > 1:
-                self.subproblems = subs
+                self.subproblems = share_shapes(subs)
             self.centralized_reason = reason or ("" if subs is not None and len(subs) > 1 else "a single agent")
         problems = [s.problem for s in self.subproblems] if self.subproblems else [problem]
         self.parts = [make(problems[0], settings)]
@@ -367,7 +435,15 @@ class MpcNlp:
             first = part_settings(self.parts[0])
             settings = replace(settings, solver=first.solver)
             note = f"{self.subproblems[0].agent.name}'s measured choice, for every agent"
-        self.parts += [make(pr, settings) for pr in problems[1:]]
+        shapes = [s.shape for s in self.subproblems] if self.subproblems else [-1]
+        bases = {shapes[0]: self.parts[0]} if share and part_factory is None and shapes[0] >= 0 else {}
+        for shape, pr in zip(shapes[1:], problems[1:]):
+            if shape in bases:
+                self.parts.append(SharedShapeNlp(bases[shape], pr))
+                continue
+            self.parts.append(make(pr, settings))
+            if share and part_factory is None and shape >= 0:
+                bases[shape] = self.parts[-1]
         if len(self.parts) > 1 and getattr(getattr(self.parts[0], "converged", self.parts[0]), "choice", ""):
             for part in self.parts[1:]:
                 getattr(part, "converged", part).choice = note
@@ -375,21 +451,31 @@ class MpcNlp:
         """Why the NLP functions run interpreted ("" when compiled to C)."""
         for part in self.parts:
             part.warm_up()
+        self.pool = PartPool(self.parts, self.subproblems, workers) if self.subproblems and workers > 1 else None
+        """The worker processes of the parts (None: solved one after the other here)."""
 
     def _compile_to_c(self, mode: str) -> str:
         """Load every part's solvers from compiled C (``jit`` on, or auto and small enough); the
-        libraries of all parts are built together, in parallel. Returns why not, or ""."""
+        libraries of all parts are built together, in parallel, one per shape of agent
+        (:mod:`formulations.shapes`: agents that differ only in numbers share one). Returns why not, or ""."""
         if mode == "off":
             return "jit=off"
-        sources = [part.jit_sources() for part in self.parts]
-        flat = [source for part_sources in sources for source in part_sources]
+        shapes = [s.shape for s in self.subproblems] if self.subproblems else [0]
+        first: dict[tuple, int] = {}
+        owner = [
+            first.setdefault((shape if shape >= 0 else -1 - i, repr(part_settings(part))), i)
+            for i, (shape, part) in enumerate(zip(shapes, self.parts))
+        ]
+        sources = {i: self.parts[i].jit_sources() for i in sorted(set(owner))}
+        flat = [source for part_sources in sources.values() for source in part_sources]
         if mode == "auto":
             declined = jit_c.auto_declines([solver for solver, _ in flat])
             if declined:
                 return f"jit=auto: {declined}"
         libraries = iter(jit_c.compiled_libraries([solver for solver, _ in flat], [stem for _, stem in flat]))
-        for part, part_sources in zip(self.parts, sources):
-            part.use_libraries([next(libraries) for _ in part_sources])
+        built = {i: [next(libraries) for _ in part_sources] for i, part_sources in sources.items()}
+        for part, i in zip(self.parts, owner):
+            part.use_libraries(built[i])
         return "" if self.jit_compiled else "the C libraries could not be built or loaded (see the JitWarning)"
 
     @property
@@ -401,6 +487,9 @@ class MpcNlp:
         return all(part.jit_compiled for part in self.parts)
 
     def reset(self) -> None:
+        if self.pool is not None:
+            self.pool.reset()
+            return
         for part in self.parts:
             part.reset()
 
@@ -419,9 +508,14 @@ class MpcNlp:
             )
         n = pr.n_intervals
         x, w, u = np.empty((n + 1, pr.nx)), np.empty((n, pr.nw)), np.empty((n, pr.nu))
-        results, objective, iterations, status, messages = [], 0.0, 0, "ok", []
-        for sub, part in zip(self.subproblems, self.parts):
-            res = part.solve(x0[sub.states], t0_s, p[sub.parameters])
+        if self.pool is not None:
+            results = self.pool.solve(x0, t0_s, p)
+        else:
+            results = [
+                part.solve(x0[s.states], t0_s, s.local_parameters(p)) for s, part in zip(self.subproblems, self.parts)
+            ]
+        objective, iterations, status, messages = 0.0, 0, "ok", []
+        for sub, res in zip(self.subproblems, results):
             x[:, sub.states], w[:, sub.modes], u[:, sub.controls] = res.x, res.w, res.u
             objective += res.objective
             iterations += res.iterations
@@ -429,6 +523,5 @@ class MpcNlp:
                 status = res.status
             if res.status != "ok":
                 messages.append(f"{sub.agent.name}: {res.return_status}")
-            results.append(res)
         return_status = "; ".join(messages) or results[0].return_status
         return MpcResult(status, return_status, x, w, u, objective, iterations, results)

@@ -37,6 +37,7 @@ from numba import njit
 
 __all__ = [
     "sur",
+    "sur_groups",
     "rounding_error",
     "sur_error_bound",
     "sur_adversarial_instance",
@@ -126,6 +127,60 @@ def _sur_modes(increments: np.ndarray, elapsed: np.ndarray, dts: np.ndarray, tie
             j += 1
         chosen[k] = j
         acc[j] -= dts[k]
+    return chosen
+
+
+def sur_groups(w_rel: np.ndarray, starts: np.ndarray, dt: float) -> tuple[np.ndarray, float]:
+    """SUR of every SOS1 group of a relaxed plan at once: ``w_rel`` is (N, n_w), group g the
+    columns ``starts[g]:starts[g+1]`` (the last to n_w). Each group is clipped to [0, 1] and
+    normalised per interval, then rounded exactly as :func:`sur` rounds it, with ``dt`` one
+    interval length; returns the binary plan (N, n_w) and the largest :func:`rounding_error`.
+
+    The same numbers as one :func:`sur` and :func:`rounding_error` call per group, in one pass:
+    an MPC step of a fleet rounds 30 groups per sample, where the per-call checks cost more than SUR.
+    """
+    a = np.asarray(w_rel, dtype=float)
+    if a.ndim != 2 or not np.all(np.isfinite(a)):
+        raise ValueError(f"w_rel must be a finite (N, n_w) array, got shape {a.shape}")
+    n, nw = a.shape
+    bounds = np.append(np.asarray(starts, dtype=np.int64), nw)
+    sizes = np.diff(bounds)
+    rel = np.clip(a, 0.0, 1.0)
+    if sizes.size and (sizes == sizes[0]).all():  # groups of one size: one reduction over all
+        rel = (rel.reshape(n, -1, sizes[0]) / rel.reshape(n, -1, sizes[0]).sum(axis=2, keepdims=True)).reshape(n, nw)
+    else:
+        for lo, hi in zip(bounds[:-1], bounds[1:]):
+            rel[:, lo:hi] = rel[:, lo:hi] / rel[:, lo:hi].sum(axis=1, keepdims=True)
+    d = np.full(n, float(dt))
+    chosen = _sur_group_modes(np.ascontiguousarray(rel * d[:, None]), bounds, np.cumsum(d), d, _TIE_RTOL)
+    w = np.zeros((n, nw))
+    w[np.arange(n)[:, None], chosen] = 1.0
+    eta = float(np.max(np.abs(np.cumsum((rel - w) * d[:, None], axis=0)))) if w.size else 0.0
+    return w, eta
+
+
+@njit(cache=True)
+def _sur_group_modes(
+    increments: np.ndarray, bounds: np.ndarray, elapsed: np.ndarray, dts: np.ndarray, tie_rtol: float
+) -> np.ndarray:
+    """:func:`_sur_modes` of each group (columns ``bounds[g]:bounds[g+1]`` of ``increments``, N x n_w):
+    the chosen column per interval and group, (N, G), the same operations in the same order."""
+    n, n_groups = increments.shape[0], len(bounds) - 1
+    chosen = np.zeros((n, n_groups), dtype=np.int64)
+    for g in range(n_groups):
+        lo, hi = bounds[g], bounds[g + 1]
+        acc = np.zeros(hi - lo)
+        for k in range(n):
+            best = -np.inf
+            for i in range(hi - lo):
+                acc[i] += increments[k, lo + i]
+                best = max(best, acc[i])
+            threshold = best - tie_rtol * elapsed[k]
+            j = 0
+            while acc[j] < threshold:
+                j += 1
+            chosen[k, g] = lo + j
+            acc[j] -= dts[k]
     return chosen
 
 

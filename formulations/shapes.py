@@ -1,0 +1,190 @@
+"""Agents of one shape: sub-problems that differ only in numbers share one NLP code.
+
+The per-agent sub-problems of a fleet (:mod:`formulations.decompose`) are often the same
+expressions with other numbers in them: robot i's lane, its reference offset. Code generated
+from an expression contains its numbers, so every agent used to get its own C library, and a
+fleet of 30 robots was too much C to compile. :func:`share_shapes` finds the agents whose
+expressions are the same sequence of operations (the instruction list of one CasADi function of
+all their expressions) and turns the numbers in which they differ into parameters of the
+sub-problem, appended to its ``p`` and set per agent (``SubProblem.constants``). The agents of a
+shape then have identical NLP functions, one compiled library serves them all, and the numbers
+are the same: the replayed expressions compute the same operations on the same values.
+
+Everything else that enters an NLP (grid, integrator, slack weights, bounds, mode groups) is part
+of the shape's key, so two agents of one shape differ only in what the NLP takes as inputs.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import replace
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from .decompose import SubProblem
+from .parts import PathConstraint
+from .problem import Problem
+
+
+class _NotReplayable(Exception):
+    """An instruction this module does not replay (a call of another function, say): no sharing."""
+
+
+def _expressions(problem: Problem) -> list[ca.SX]:
+    """Every expression of a sub-problem that its NLP code is built from, in a fixed order."""
+    assert problem.mode_costs is not None and problem.drift is not None  # Problem.__post_init__ sets them
+    return [
+        *[ca.SX(f) for f in problem.mode_dynamics],
+        ca.SX(problem.drift),
+        ca.SX(problem.stage_cost),
+        ca.SX(problem.terminal_cost),
+        *[ca.SX(c) for c in problem.mode_costs],
+        *[c.expr for c in problem.path_constraints],
+        *[c.expr for c in problem.terminal_constraints],
+    ]
+
+
+def _function(problem: Problem) -> ca.Function:
+    return ca.Function("shape", [problem.x, problem.w, problem.u, problem.p, problem.t], _expressions(problem))
+
+
+def _numbers_key(problem: Problem) -> str:
+    """What else enters the NLP: grid, integrators, constraint kinds and slack weights, bounds, groups."""
+
+    def constraints(cs: Sequence[PathConstraint]) -> list:
+        return [(c.name, c.soft, np.asarray(c.slack_weight, float).tolist(), c.mode) for c in cs]
+
+    numbers = [np.asarray(getattr(problem, name), float).tolist() for name in ("x_lb", "x_ub", "u_lb", "u_ub")]
+    return repr(
+        (
+            problem.n_intervals,
+            problem.horizon_s,
+            problem.integrator,
+            problem.substeps,
+            problem.free_end_time,
+            problem.max_switches,
+            problem.mode_rules is not None,
+            [len(g.modes) for g in problem.mode_groups],
+            constraints(problem.path_constraints),
+            constraints(problem.terminal_constraints),
+            numbers,
+        )
+    )
+
+
+def _replay(function: ca.Function, operand: Callable[[int, float], ca.SX]) -> list[ca.SX]:
+    """The function's outputs rebuilt instruction by instruction on its own input symbols, each use
+    of a number (the k-th, in instruction order, with value v) replaced by ``operand(k, v)``.
+
+    Uses, not numbers: CasADi keeps one node per value, so a robot whose lane y = 2 equals its
+    speed of 2 m/s has one number where the others have two; counted by use, they look the same.
+    """
+    inputs = [[function.sx_in(i)[j] for j in range(function.nnz_in(i))] for i in range(function.n_in())]
+    outputs: list[list[Any]] = [[None] * function.nnz_out(i) for i in range(function.n_out())]
+    work: dict[int, ca.SX] = {}
+    numbers: dict[int, float] = {}  # registers that hold a number
+    uses = 0
+
+    def read(register: int) -> ca.SX:
+        nonlocal uses
+        if register not in numbers:
+            return work[register]
+        uses += 1
+        return operand(uses - 1, numbers[register])
+
+    for k in range(function.n_instructions()):
+        op, args, res = function.instruction_id(k), function.instruction_input(k), function.instruction_output(k)
+        if op == ca.OP_OUTPUT:
+            outputs[res[0]][res[1]] = read(args[0])
+            continue
+        if op == ca.OP_CONST:
+            numbers[res[0]] = function.instruction_constant(k)
+            continue
+        if op == ca.OP_INPUT:
+            value = inputs[args[0]][args[1]]
+        elif len(args) == 1 and len(res) == 1:
+            value = ca.SX.unary(op, read(args[0]))
+        elif len(args) == 2 and len(res) == 1:
+            value = ca.SX.binary(op, read(args[0]), read(args[1]))
+        else:
+            raise _NotReplayable(f"instruction {k} (operation {op})")
+        numbers.pop(res[0], None)
+        work[res[0]] = value
+    return [ca.SX(function.sparsity_out(i), ca.vertcat(*nz) if nz else ca.SX(0, 1)) for i, nz in enumerate(outputs)]
+
+
+def _structure(function: ca.Function) -> tuple[tuple, np.ndarray]:
+    """The function's operations with every use of a number a symbol of its own (hashable), and
+    the numbers in order of use."""
+    values: list[float] = []
+    symbols: list[ca.SX] = []
+
+    def operand(k: int, value: float) -> ca.SX:
+        values.append(value)
+        symbols.append(ca.SX.sym(f"c{k}"))
+        return symbols[-1]
+
+    outputs = _replay(function, operand)
+    inputs = [function.sx_in(i) for i in range(function.n_in())]
+    neutral = ca.Function("structure", [*inputs, ca.vertcat(ca.SX(0, 1), *symbols)], outputs)
+    ops = tuple(
+        (neutral.instruction_id(k), tuple(neutral.instruction_input(k)), tuple(neutral.instruction_output(k)))
+        for k in range(neutral.n_instructions())
+    )
+    sparsities = tuple(neutral.sparsity_out(i).serialize() for i in range(neutral.n_out()))
+    return (ops, sparsities), np.asarray(values, float)
+
+
+def _with_constants(sub: SubProblem, function: ca.Function, columns: np.ndarray, values: np.ndarray) -> SubProblem:
+    """``sub`` with the numbers at ``columns`` (positions among its function's uses of numbers) as
+    new parameters after its own, set to ``values``."""
+    pr = sub.problem
+    symbols = ca.SX.sym(f"{sub.agent.name}_constant", len(columns))
+    lifted = {int(c): symbols[m] for m, c in enumerate(columns)}
+    exprs = _replay(function, lambda k, value: lifted.get(k, ca.SX(value)))
+    n_modes, n_path = pr.nw, len(pr.path_constraints)
+    mode_dynamics, (drift, stage, terminal) = exprs[:n_modes], exprs[n_modes : n_modes + 3]
+    rest = exprs[n_modes + 3 :]
+    mode_costs, path, term = rest[:n_modes], rest[n_modes : n_modes + n_path], rest[n_modes + n_path :]
+    problem = replace(
+        pr,
+        p=ca.vertcat(pr.p, symbols),
+        parameter_names=[*pr.parameter_names, *(f"{sub.agent.name}_constant{m}" for m in range(len(columns)))],
+        p_default=np.concatenate([np.asarray(pr.p_default, float), values]),
+        mode_dynamics=mode_dynamics,
+        drift=drift,
+        stage_cost=stage,
+        terminal_cost=terminal,
+        mode_costs=mode_costs,
+        path_constraints=[replace(c, expr=e) for c, e in zip(pr.path_constraints, path)],
+        terminal_constraints=[replace(c, expr=e) for c, e in zip(pr.terminal_constraints, term)],
+    )
+    return replace(sub, problem=problem, constants=np.asarray(values, float))
+
+
+def share_shapes(subs: Sequence[SubProblem]) -> list[SubProblem]:
+    """The sub-problems with ``shape`` set (agents of one shape have identical NLP functions) and,
+    within a shape, the numbers in which the agents differ lifted into parameters (``constants``).
+
+    Agents whose expressions are not the same sequence of operations keep their numbers and get
+    a shape of their own (e.g. a robot whose lane is at y = 0, where ``0 + t`` was simplified away).
+    """
+    functions = [_function(s.problem) for s in subs]
+    try:
+        traces = [_structure(f) for f in functions]
+    except _NotReplayable:
+        return [replace(sub, shape=a) for a, sub in enumerate(subs)]
+    shape_of: dict[tuple, int] = {}
+    shapes = [shape_of.setdefault((trace[0], _numbers_key(s.problem)), len(shape_of)) for trace, s in zip(traces, subs)]
+    out = []
+    for sub, function, (_, constants), shape in zip(subs, functions, traces, shapes):
+        members = [b for b, other in enumerate(shapes) if other == shape]
+        table = np.array([traces[b][1] for b in members]).reshape(len(members), -1)
+        columns = np.flatnonzero((table != table[0]).any(axis=0))
+        shaped = replace(sub, shape=shape)
+        if columns.size:
+            shaped = _with_constants(shaped, function, columns, constants[columns])
+        out.append(shaped)
+    return out

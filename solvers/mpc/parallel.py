@@ -1,0 +1,159 @@
+"""The agents' NLPs of one sample solved on several cores, in worker processes forked at compile time.
+
+When a problem separates into one NLP per agent (Remark 2), the NLPs of one sample are
+independent. CasADi holds Python's GIL while an NLP solver runs, so threads would solve them one
+after the other; processes solve them at the same time. A :class:`PartPool` forks its workers
+from the process that compiled the NLPs, so each worker has them already (nothing is pickled or
+rebuilt). Agent i belongs to worker ``i % workers`` (worker 0 is this process) and stays there
+with its warm start. Per sample, every worker receives the measured state and parameters
+through a pipe, solves its agents, and answers with their relaxed solutions. The computations
+and inputs are those of the serial loop, so the results are the same bits.
+
+Workers end when the pool is closed or collected, when this process dies (their end of the pipe
+reads end-of-file), or with the process group (the harness's timeout). A worker that fails or
+dies turns into a :class:`~solvers.base.SolverError` of the sample, never a hang.
+"""
+
+from __future__ import annotations
+
+import os
+import weakref
+from collections.abc import Sequence
+from multiprocessing import Pipe
+from multiprocessing.connection import Connection
+from typing import Any
+
+import numpy as np
+
+from formulations.decompose import SubProblem
+
+from ..base import SolverError
+from ..transcription.nlp import NlpResult
+
+_EMPTY = np.zeros(0)
+
+
+def available_cores() -> int:
+    """The cores this process may run on."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):
+        return os.cpu_count() or 1
+
+
+def _compact(res: NlpResult) -> NlpResult:
+    """What the sample needs of a worker's solution (the warm start stays with the worker)."""
+    return NlpResult(
+        res.status, res.return_status, res.x, res.w, res.u, res.s, res.objective, res.iterations,
+        res.solve_s, _EMPTY, _EMPTY, _EMPTY, res.end_time_s,
+    )  # fmt: skip
+
+
+def _serve(conn: Connection, parts: Sequence[Any], subs: Sequence[SubProblem], mine: Sequence[int]) -> None:
+    """A worker's loop: solve or reset its agents when told, until the pipe closes."""
+    while True:
+        try:
+            message = conn.recv()
+        except (EOFError, OSError):
+            return
+        try:
+            if message[0] == "solve":
+                _, x0, t0_s, p = message
+                answer = [_compact(parts[i].solve(x0[subs[i].states], t0_s, subs[i].local_parameters(p))) for i in mine]
+            elif message[0] == "reset":
+                answer = [parts[i].reset() for i in mine]
+            else:
+                return
+            conn.send(("ok", answer))
+        except Exception as exc:  # noqa: BLE001 - the sample's failure, reported to the parent
+            conn.send(("error", f"{type(exc).__name__}: {exc}"))
+
+
+def _stop(conns: list[Connection], pids: list[int]) -> None:
+    """Close the pipes (the workers read end-of-file and exit) and reap the workers."""
+    for conn in conns:
+        conn.close()
+    for pid in pids:
+        try:
+            os.waitpid(pid, 0)
+        except ChildProcessError:
+            pass
+
+
+class PartPool:
+    """The parts (one NLP solver per agent, with ``solve(x0, t0_s, p)`` and ``reset()``) of one
+    sample spread over ``workers`` processes, this one included."""
+
+    def __init__(self, parts: Sequence[Any], subs: Sequence[SubProblem], workers: int):
+        if not hasattr(os, "fork"):
+            raise SolverError("workers > 1 needs os.fork (not on this platform)")
+        self.parts, self.subs = list(parts), list(subs)
+        self.workers = max(1, min(int(workers), len(self.parts)))
+        self.mine = [list(range(w, len(self.parts), self.workers)) for w in range(self.workers)]
+        self._conns: list[Connection] = []
+        self._pids: list[int] = []
+        for w in range(1, self.workers):
+            self._fork(w)
+        self._finalizer = weakref.finalize(self, _stop, self._conns, self._pids)
+
+    def _fork(self, w: int) -> None:
+        parent_end, child_end = Pipe()
+        pid = os.fork()
+        if pid == 0:  # the worker: keep only its own end of its own pipe
+            try:
+                parent_end.close()
+                for conn in self._conns:
+                    conn.close()
+                _serve(child_end, self.parts, self.subs, self.mine[w])
+            finally:
+                os._exit(0)
+        child_end.close()
+        self._conns.append(parent_end)
+        self._pids.append(pid)
+
+    def _gather(self, results: list) -> None:
+        """Each worker's answer into ``results`` (by agent); a SolverError if one failed or died."""
+        errors = []
+        for w, conn in enumerate(self._conns, start=1):
+            try:
+                kind, answer = conn.recv()
+            except (EOFError, OSError):
+                kind, answer = "error", "the worker process died"
+            if kind != "ok":
+                errors.append(f"worker {w}: {answer}")
+                continue
+            for i, res in zip(self.mine[w], answer):
+                results[i] = res
+        if errors:
+            raise SolverError("; ".join(errors))
+
+    def solve(self, x0: np.ndarray, t0_s: float, p: np.ndarray) -> list[NlpResult]:
+        """Every agent's relaxed solution from the same measured state and parameters, in agent order."""
+        if not self._finalizer.alive:
+            raise SolverError("the pool of NLP workers is closed")
+        for conn in self._conns:
+            conn.send(("solve", x0, t0_s, p))
+        results: list = [None] * len(self.parts)
+        failure = None
+        try:
+            for i in self.mine[0]:
+                sub = self.subs[i]
+                results[i] = self.parts[i].solve(x0[sub.states], t0_s, sub.local_parameters(p))
+        except Exception as exc:  # noqa: BLE001 - raised after the workers' answers are read
+            failure = exc
+        self._gather(results)  # always: an unread answer would be taken for the next sample's
+        if failure is not None:
+            raise failure
+        return results
+
+    def reset(self) -> None:
+        """Forget every agent's warm start, in every worker."""
+        for conn in self._conns:
+            conn.send(("reset",))
+        for i in self.mine[0]:
+            self.parts[i].reset()
+        self._gather([None] * len(self.parts))
+
+    def close(self) -> None:
+        """End the workers (also done when the pool is collected or this process exits)."""
+        self._finalizer()

@@ -1,0 +1,71 @@
+"""The agents' NLPs of a sample in worker processes: the serial loop's bits, failures as errors, no orphans."""
+
+from __future__ import annotations
+
+import os
+import signal
+
+import numpy as np
+import pytest
+
+import solvers
+from benchmark.simulate import closed_loop
+from solvers.backends.sur import AUTO_WORKERS_MIN_AGENTS, WORKERS_ENV, worker_count
+from solvers.base import SolverError
+from tests.test_shapes import fleet
+
+
+def test_workers_give_the_serial_closed_loop_to_the_bit():
+    problem = fleet(targets=(0.7, -0.4, 1.3, 0.2, -0.9))
+    serial = closed_loop(problem, solvers.get("sur")(workers=1).compile(problem))
+    compiled = solvers.get("sur")(workers=3).compile(problem)
+    assert compiled.mpc.pool is not None and compiled.mpc.pool.workers == 3
+    parallel = closed_loop(problem, compiled)
+    again = closed_loop(problem, compiled)  # reset() reaches the workers' warm starts
+    for run in (parallel, again):
+        np.testing.assert_array_equal(run.w, serial.w)
+        np.testing.assert_array_equal(run.x, serial.x)
+        np.testing.assert_array_equal(run.w_rel, serial.w_rel)
+    compiled.mpc.pool.close()
+
+
+def test_a_failing_worker_is_an_error_of_that_sample_and_the_next_sample_runs():
+    problem = fleet()
+    compiled = solvers.get("sur")(workers=2).compile(problem)
+    pool = compiled.mpc.pool
+    good = compiled.solve(problem.x0, 0.0, problem.p_default)
+    bad_x0 = np.asarray(problem.x0, float).copy()
+    bad_x0[1] = np.nan  # agent 1 is worker 1's; its NLP refuses the state
+    with pytest.raises(SolverError, match="worker 1: ProblemError"):
+        pool.solve(bad_x0, 0.0, problem.p_default)
+    again = compiled.solve(problem.x0, 0.0, problem.p_default)
+    np.testing.assert_array_equal(again.w, good.w)
+    pool.close()
+
+
+def test_a_dead_worker_is_an_error_not_a_hang_and_close_reaps_the_workers():
+    problem = fleet()
+    compiled = solvers.get("sur")(workers=2).compile(problem)
+    pool = compiled.mpc.pool
+    (pid,) = pool._pids
+    os.kill(pid, signal.SIGKILL)
+    with pytest.raises(SolverError, match="died"):
+        compiled.solve(problem.x0, 0.0, problem.p_default)
+    pool.close()
+    with pytest.raises(ChildProcessError):
+        os.waitpid(pid, os.WNOHANG)  # reaped: no zombie left
+    with pytest.raises(SolverError, match="closed"):
+        pool.solve(np.asarray(problem.x0, float), 0.0, problem.p_default)
+
+
+def test_worker_count_auto_is_one_for_small_problems_and_capped_by_the_environment(monkeypatch):
+    small, big = fleet(), fleet(targets=tuple(0.1 * i + 0.05 for i in range(AUTO_WORKERS_MIN_AGENTS)))
+    assert worker_count("auto", small) == 1
+    assert worker_count(3, small) == 3
+    monkeypatch.setenv(WORKERS_ENV, "1")
+    assert worker_count("auto", big) == 1
+    monkeypatch.delenv(WORKERS_ENV)
+    assert worker_count("auto", big) == len(os.sched_getaffinity(0))
+    for bad in (0, -1, "two", True):
+        with pytest.raises(ValueError, match="workers"):
+            solvers.get("sur")(workers=bad)

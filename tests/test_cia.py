@@ -16,6 +16,7 @@ from hypothesis.extra import numpy as hnp
 
 from solvers.cia import BinApprox, CiaResult, cia, count_switches, solve_bnb, solve_milp
 from solvers.rounding import is_sos1, rounding_error, sur
+from solvers.rounding.cia_memo import grown_memo, memo_check_insert, new_memo
 
 ETA_TOL = 1e-9
 
@@ -390,6 +391,23 @@ def test_node_limit_returns_incumbent_and_valid_bound():
     assert res.eta == rounding_error(p.w_rel, res.w, p.dt)
     assert res.lower_bound <= res.eta
     assert res.lower_bound <= full.eta + 1e-12 <= res.eta + 2e-12
+
+
+def test_a_grown_memo_keeps_its_entries():
+    # the dominance table starts small and is rehashed into a larger one when half full
+    m, rng = 3, np.random.default_rng(4)
+    memo = new_memo(4, 10, m, 1e-9, False)  # 16 slots, asks to grow at 8 in use
+    nodes = [(int(rng.integers(0, 40)), int(rng.integers(0, m)), rng.normal(size=m)) for _ in range(8)]
+    sw, use = np.zeros(m, dtype=np.int64), np.zeros(2 * m + 1)
+    for k, c, e in nodes:
+        assert not memo_check_insert(k, c, e, 0.5, sw, 0, 0.0, 1e-14, True, True, False, use, memo, 0)
+    assert memo.filled[0] >= memo.filled[1] == 8
+    big = grown_memo(memo, 10, False)
+    assert big.key.size == 128 and big.filled[0] == memo.filled[0] and big.filled[1] == 64
+    stored = [s for s in range(16) if memo.key[s] != 0]
+    for s in stored:  # each entry is found again: it dominates a copy of itself
+        k, c, e = int(memo.lev[s]), int(memo.mode[s]), memo.E[s].copy()
+        assert memo_check_insert(k, c, e, 0.5, sw, 0, 0.0, 1e-14, True, True, False, use, big, 0)
 
 
 def test_time_limit_stops_a_long_search():

@@ -13,7 +13,9 @@ import numpy as np
 import pytest
 
 from solvers.cia import BinApprox, solve_bnb, solve_milp
-from solvers.rounding import is_sos1
+from solvers.rounding import is_sos1, rounding_error
+from solvers.rounding.cia_check import np_sum, plan_error, plan_feasible
+from solvers.rounding.cia_problem import DWELL_RTOL
 
 ETA_TOL = 1e-9
 
@@ -210,19 +212,50 @@ def test_solvers_match_exhaustive_enumeration(seed, names):
     _check_against_enumeration(w_rel, dt, dt_arr, cons)
 
 
+def _plans(m: int, n: int, seed: int):
+    """Every plan of m modes on n intervals when there are at most 300, else 300 random ones: (modes, w)."""
+    rng = np.random.default_rng(seed)
+    plans = [list(x) for x in itertools.product(range(m), repeat=n)] if m**n <= 300 else None
+    for modes in plans or [list(rng.integers(0, m, n)) for _ in range(300)]:
+        w = np.zeros((m, n))
+        w[modes, np.arange(n)] = 1.0
+        yield modes, w
+
+
 @pytest.mark.parametrize("seed", range(20))
 def test_is_feasible_matches_reference(seed):
     names = _combo(seed + 500)
     w_rel, dt, dt_arr, cons = random_instance(seed + 500, names)
     m, n = w_rel.shape
     p = make_problem(w_rel, dt, cons)
-    rng = np.random.default_rng(seed)
-    plans = [list(x) for x in itertools.product(range(m), repeat=n)] if m**n <= 300 else None
-    plans = plans or [list(rng.integers(0, m, n)) for _ in range(300)]
-    for modes in plans:
-        w = np.zeros((m, n))
-        w[modes, np.arange(n)] = 1.0
+    for modes, w in _plans(m, n, seed):
         assert p.is_feasible(w) == ref_feasible([int(i) for i in modes], m, dt_arr, cons), (modes, cons)
+
+
+@pytest.mark.parametrize("seed", range(20))
+def test_compiled_plan_check_matches_is_feasible(seed):
+    """The heuristics' compiled check (cia_check) accepts exactly the plans is_feasible accepts, and
+    its error is rounding_error to the bit."""
+    names = _combo(seed + 700)
+    w_rel, dt, _, cons = random_instance(seed + 700, names)
+    m, n = w_rel.shape
+    p = make_problem(w_rel, dt, cons)
+    smax, rmax, minup, prev = p._arrays()
+    extra, tol = p._extra_arrays(), DWELL_RTOL * float(p.dt.max())
+    for modes, w in _plans(m, n, seed):
+        plan = np.array(modes, dtype=np.int64)
+        assert plan_feasible(plan, p.dt, smax, rmax, minup, prev, extra, tol) == p.is_feasible(w), (modes, cons)
+        assert plan_error(p.w_rel, p.dt, plan) == rounding_error(w_rel, w, dt)
+
+
+def test_compiled_sum_is_numpys_pairwise_sum():
+    rng = np.random.default_rng(3)
+    for _ in range(2000):
+        n = int(rng.integers(1, 700))
+        x = rng.uniform(0.01, 1.0, n) * 10.0 ** rng.integers(-3, 3)
+        lo = int(rng.integers(0, n))
+        hi = int(rng.integers(lo, n + 1))
+        assert np_sum(x, lo, hi) == float(x[lo:hi].sum())
 
 
 # ---------------------------------------------------------------------------

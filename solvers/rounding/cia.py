@@ -60,7 +60,9 @@ cover the horizon); then both solvers return ``status == 'infeasible'``, an all-
 Solvers
 -------
 The problem type and its result are in :mod:`solvers.rounding.cia_problem`, the branch-and-bound in
-:mod:`solvers.rounding.cia_bnb`, the MILP in :mod:`solvers.rounding.cia_milp`; this module is their front door.
+:mod:`solvers.rounding.cia_bnb` (its incumbents in :mod:`solvers.rounding.cia_incumbent`, its dominance
+table in :mod:`solvers.rounding.cia_memo`, the compiled plan checks in :mod:`solvers.rounding.cia_check`),
+the MILP in :mod:`solvers.rounding.cia_milp`; this module is their front door.
 :func:`solve_bnb` is a dedicated depth-first branch-and-bound over the intervals (node at depth
 ``k`` = modes fixed on ``0..k-1``; children = mode on interval ``k``, largest SUR deficit
 first), compiled with numba and driven through an explicit per-level stack.  It prunes with
@@ -72,7 +74,8 @@ first), compiled with numba and driven through an explicit per-level stack.  It 
 3. dominance: two nodes at the same depth with the same current mode and the same deficit
    vector have the same futures, so the one with the smaller prefix error, fewer switches used
    and more dwell time served makes the other redundant (proof above
-   :func:`solvers.rounding.cia_bnb._memo_check_insert`).  With the run-time constraints the
+   :func:`solvers.rounding.cia_memo.memo_check_insert`; the table of explored nodes starts small
+   and grows with the search).  With the run-time constraints the
    dominating node must also have a run of the current mode no longer, no more up time in any
    mode and no less down time served (capped at ``D_i``) in any mode.
    On a uniform grid the deficits only depend on how many intervals each mode got, so for
@@ -83,10 +86,11 @@ forbidden mode are never generated (:mod:`solvers.rounding.cia_filters`), so eve
 the bounds stay valid because these constraints only shrink the feasible set.  Without them
 the search only tests one flag per node (``_Limits.extra``).
 
-The initial incumbent is the best of SUR (when it satisfies the constraints) and a family of
-constraint-respecting threshold roundings (:func:`~solvers.rounding.cia_incumbent.threshold_rounding`),
-only plans passing :meth:`BinApprox.is_feasible` (without any, the search starts without an
-incumbent; it is exact either way).  Ties within ``1e-12 * sum(dt)`` are not explored, so the
+The initial incumbent is the best of SUR (when it satisfies the constraints), dwell-time SUR (with
+dwell times) and a family of constraint-respecting threshold roundings
+(:func:`~solvers.rounding.cia_incumbent.threshold_rounding`), only plans passing
+:meth:`BinApprox.is_feasible` (without any, the search starts without an incumbent; it is exact
+either way); all of them run in one compiled call.  Ties within ``1e-12 * sum(dt)`` are not explored, so the
 result is optimal up to ~1e-11 of the horizon.
 :func:`solve_milp` solves the textbook MILP with HiGHS; both return the same optimum.
 

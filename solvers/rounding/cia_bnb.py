@@ -2,13 +2,13 @@
 
 Method, bounds and conventions: :mod:`solvers.rounding.cia`; the proofs are in the comments below.
 The compiled search keeps its state in five records (named tuples of arrays: :class:`_Instance`,
-:class:`_Limits`, :class:`_Stack`, :class:`_Memo`, :class:`_Progress`), allocated by :class:`_Search`;
-:func:`solve_bnb` runs :func:`_bnb_run` in chunks of nodes from a SUR / threshold-rounding incumbent.
+:class:`_Limits`, :class:`_Stack`, :class:`~solvers.rounding.cia_memo.Memo` (the dominance table),
+:class:`_Progress`), allocated by :class:`_Search`; :func:`solve_bnb` runs :func:`_bnb_run` in chunks
+of nodes from a SUR / threshold-rounding incumbent.
 """
 
 from __future__ import annotations
 
-import dataclasses
 import math
 import time
 from typing import NamedTuple
@@ -16,18 +16,16 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
+from .cia_check import np_sum, plan_error
 from .cia_filters import build_tables as _build_tables
 from .cia_filters import filter_children, update_state, usage
 from .cia_filters import upper_index as _upper_index
-from .cia_incumbent import heuristic_incumbent
+from .cia_incumbent import incumbent_of_arrays
+from .cia_memo import FIRST_BITS, Memo, grown_memo, max_bits, memo_check_insert, new_memo
 from .cia_problem import DWELL_RTOL, BinApprox, CiaResult, check_limits, make_result, modes_to_w
-from .sum_up import rounding_error
 
-_CHUNK_NODES = 200_000  # nodes per compiled call; time/node limits are checked between calls
+_CHUNK_NODES = 200_000  # nodes per chunk; time/node limits are checked between chunks
 _ETA_RTOL = 1e-12  # improvements smaller than this times the horizon count as ties
-_MEMO_MAX_BITS = 18  # dominance table: at most 2^18 slots (about 30 MB for M = 4)
-_HASH_MUL1 = -7046029254386353131  # 0x9E3779B97F4A7C15 as int64
-_HASH_MUL2 = 0x100000001B3
 
 
 # ---------------------------------------------------------------------------
@@ -84,21 +82,6 @@ class _Stack(NamedTuple):
     off: np.ndarray  # (N+1, M) time since mode i was switched off (inf: never / current; lim.extra)
     ok: np.ndarray  # (M,) scratch: children allowed by the run-time / mode constraints
     use: np.ndarray  # (2M+1,) scratch: dominance vector of the new node (cia_filters.usage)
-
-
-class _Memo(NamedTuple):
-    """Dominance table: one explored node per slot, keyed by (level, mode, quantised deficits)."""
-
-    quantum: float  # deficits are quantised to this for hashing
-    key: np.ndarray  # (S,) hash of the slot's node, 0: empty
-    lev: np.ndarray  # (S,) its level
-    mode: np.ndarray  # (S,) its current mode
-    E: np.ndarray  # (S, M) its deficits
-    peak: np.ndarray  # (S,) its prefix error
-    sw: np.ndarray  # (S, M) its per-mode switch counts
-    tot: np.ndarray  # (S,) its mode changes
-    dw: np.ndarray  # (S,) its dwell time served (capped at the minimum up time)
-    use: np.ndarray  # (S, 2M+1) its dominance vector (only with lim.extra; else (1, 2M+1))
 
 
 class _Progress(NamedTuple):
@@ -199,112 +182,6 @@ def _filter_children(k, inst, lim, st):
     )  # fmt: skip
 
 
-# Dominance (proof).  Let X and Y be nodes at the same level k with the same current mode c and
-# the same deficits E (within 1e-14 of the horizon).  Every completion of Y (modes on k..N-1) is
-# also a completion of X if X has used no more switches (per mode and in total, where limited)
-# and has served at least as much of c's dwell time (capped at the dwell time itself): the
-# constraints only look at these quantities.  The completion's future deficits are the same for
-# X and Y, so its error is max(peak, future) and X's is no larger when peak_X <= peak_Y.  In the
-# depth-first order X's subtree is finished before any other node of level k is visited, and all
-# its pruning used incumbents no better than the current one; hence Y's subtree cannot contain a
-# strictly better solution and Y is pruned.  Explored nodes are kept in a hash table keyed by
-# (k, c, quantised E); it is a cache, so forgetting entries costs speed, never correctness.
-# Run-time / mode constraints (lim.extra).  Allowed transitions and forbidden modes only look at
-# (k, c) and the completion, which X and Y share.  The others look at the run length of c (max up
-# time), the per-mode up times (total max up time) and the per-mode times since switched off (min
-# down time), and the completion adds the same durations to X's and Y's values (floating-point
-# addition is monotone).  So X admits every completion of Y if run_X <= run_Y, up_X <= up_Y (every
-# mode) and min(off_X, D) >= min(off_Y, D) (every mode; capped: once D is served, more is worth
-# nothing; if off_Y >= D - tol then min(off_X, D) >= min(off_Y, D) >= D - tol, so off_X >= D - tol,
-# and below D the uncapped values compare).  These are the entries of the vector built by
-# cia_filters.usage (entries of unset constraints are 0); X dominates iff use_X <= use_Y entrywise.
-
-
-@njit(cache=True)
-def _memo_hash(k, c, e_row, quantum):
-    """Hash of (level, mode, deficits quantised to ``quantum``); never 0 (0 marks an empty slot)."""
-    h = np.int64(k) * np.int64(_HASH_MUL1) + np.int64(c + 7)
-    for i in range(e_row.shape[0]):
-        q = np.int64(math.floor(e_row[i] / quantum + 0.5))
-        h = (h ^ q) * np.int64(_HASH_MUL2)
-        h ^= h >> 29
-    return h | np.int64(1)
-
-
-@njit(cache=True)
-def _memo_check_insert(k, c, e_row, pk, sw_row, tot, dw, e_tol, cmp_sw, cmp_tot, extra, use, memo, salt):
-    """True if an explored node dominates this one (level k, mode c, deficits e_row, prefix error pk,
-    switches sw_row / tot, dwell dw, with ``extra`` dominance vector ``use``): prune.  Else remember
-    it (``salt`` picks the slot to evict)."""
-    quantum, mkey, mk, mc, mE, mpeak, msw, mtot, mdw, muse = memo  # _Memo field order: quantum, key, lev, ...
-    m = e_row.shape[0]
-    h = _memo_hash(k, c, e_row, quantum)
-    mask = mkey.shape[0] - 1
-    base = h & mask
-    empty = -1
-    for probe in range(4):
-        s = (base + probe) & mask
-        if mkey[s] == 0:
-            if empty < 0:
-                empty = s
-            continue
-        if mkey[s] != h or mk[s] != k or mc[s] != c:
-            continue
-        same = True
-        for i in range(m):
-            if abs(mE[s, i] - e_row[i]) > e_tol:
-                same = False
-                break
-        if not same:
-            continue
-        # same level, mode and deficits: does the stored node dominate?
-        dom = mpeak[s] <= pk + e_tol and mdw[s] >= dw
-        if dom and cmp_tot and mtot[s] > tot:
-            dom = False
-        if dom and cmp_sw:
-            for i in range(m):
-                if msw[s, i] > sw_row[i]:
-                    dom = False
-                    break
-        if dom and extra:
-            for q in range(use.shape[0]):
-                if muse[s, q] > use[q]:
-                    dom = False
-                    break
-        if dom:
-            return True
-        # does this node dominate the stored one?  then overwrite it
-        rev = pk <= mpeak[s] and dw >= mdw[s]
-        if rev and cmp_tot and tot > mtot[s]:
-            rev = False
-        if rev and cmp_sw:
-            for i in range(m):
-                if sw_row[i] > msw[s, i]:
-                    rev = False
-                    break
-        if rev and extra:
-            for q in range(use.shape[0]):
-                if use[q] > muse[s, q]:
-                    rev = False
-                    break
-        if rev and empty < 0:
-            empty = s
-    slot = empty if empty >= 0 else (base + (salt & 3)) & mask
-    mkey[slot] = h
-    mk[slot] = k
-    mc[slot] = c
-    for i in range(m):
-        mE[slot, i] = e_row[i]
-        msw[slot, i] = sw_row[i]
-    mpeak[slot] = pk
-    mtot[slot] = tot
-    mdw[slot] = dw
-    if extra:
-        for q in range(use.shape[0]):
-            muse[slot, q] = use[q]
-    return False
-
-
 @njit(cache=True)
 def _child_deficits(k, j, a, d, E, peak):
     """Deficits E[k+1] of the child 'mode j on interval k'; returns its prefix error."""
@@ -351,18 +228,19 @@ def _new_incumbent(ub, inst, lim, st, prog):
 
 @njit(cache=True)
 def _bnb_run(inst, lim, st, memo, prog, budget):
-    """Resume the depth-first search for at most ``budget`` nodes; return 1 if stopped early, else 0.
-    The position (``prog.state``) and incumbent error (``prog.eta``) are read and written back."""
+    """Resume the depth-first search for at most ``budget`` nodes, or until the memo is half full;
+    return 1 if stopped early, else 0.  The position (``prog.state``) and incumbent error
+    (``prog.eta``) are read and written back."""
     a, d, eta_tol, look_margin = inst.a, inst.d, inst.eta_tol, inst.look_margin
     minup, use_look, cmp_sw, cmp_tot, extra = lim.minup, lim.use_look, lim.cmp_sw, lim.cmp_tot, lim.extra
     E, cur, sw, tot, dwell, peak, cand, ncand, ptr, run, up, off, ok, use = st  # _Stack order (unpacked once)
-    state, eta = prog.state, prog.eta
+    state, eta, filled = prog.state, prog.eta, memo.filled
     m, n = a.shape
     if state[3] == 0:
         _bnb_start(inst, lim, st, prog)
     k, nodes, have, ub = state[0], state[1], state[2], eta[0]
     stop = nodes + budget
-    while k >= 0 and nodes < stop:
+    while k >= 0 and nodes < stop and filled[0] < filled[1]:  # also stop when the memo is to grow
         if ptr[k] >= ncand[k]:
             k -= 1
             continue
@@ -403,7 +281,7 @@ def _bnb_run(inst, lim, st, memo, prog, budget):
         if extra:
             usage(k1, j, lim.maxup, lim.mindown, lim.use_maxup, lim.use_tot, lim.use_down, run, up, off, use)
         e_tol = 0.01 * eta_tol
-        if _memo_check_insert(k1, j, E[k1], pk, sw[k1], tot[k1], dw, e_tol, cmp_sw, cmp_tot, extra, use, memo, nodes):
+        if memo_check_insert(k1, j, E[k1], pk, sw[k1], tot[k1], dw, e_tol, cmp_sw, cmp_tot, extra, use, memo, nodes):
             continue  # bound 3: dominated by an explored node
         _gen_children(k1, inst, lim, st)
         if extra:
@@ -411,6 +289,13 @@ def _bnb_run(inst, lim, st, memo, prog, budget):
         k = k1
     state[0], state[1], state[2], eta[0] = k, nodes, have, ub
     return 1 if k >= 0 else 0
+
+
+@njit(cache=True)
+def _bnb_resume(inst, lim, st, memo, prog, budget):
+    """:func:`_bnb_run` on the records passed as plain tuples: numba types those several microseconds
+    faster per call than named tuples."""
+    return _bnb_run(_Instance(*inst), _Limits(*lim), _Stack(*st), Memo(*memo), _Progress(*prog), budget)
 
 
 def _new_stack(n: int, m: int, prev: int, extra: bool) -> _Stack:
@@ -437,54 +322,49 @@ def _new_stack(n: int, m: int, prev: int, extra: bool) -> _Stack:
     )
 
 
-def _new_memo(n: int, m: int, quantum: float, extra: bool) -> _Memo:
-    size = 1 << int(np.clip(math.ceil(math.log2(n * m * 1024)), 12, _MEMO_MAX_BITS))
-    return _Memo(
-        quantum=quantum,
-        key=np.zeros(size, dtype=np.int64),
-        lev=np.zeros(size, dtype=np.int64),
-        mode=np.zeros(size, dtype=np.int64),
-        E=np.zeros((size, m)),
-        peak=np.zeros(size),
-        sw=np.zeros((size, m), dtype=np.int64),
-        tot=np.zeros(size, dtype=np.int64),
-        dw=np.zeros(size),
-        use=np.zeros((size if extra else 1, 2 * m + 1)),
-    )
+@njit(cache=True)
+def _look_sums(a, d, cum_a, cum_b):
+    """Cumulative sums of clip(a, 0, 1) dt and (1 - clip(a, 0, 1)) dt into row-wise ``cum_a`` / ``cum_b``
+    (column 0 stays 0); returns ``sum_k max_i |a - clip(a)| dt_k``, by how much clipping moves deficits."""
+    m, n = a.shape
+    moved = np.zeros(n)
+    for i in range(m):
+        sa = 0.0
+        sb = 0.0
+        for k in range(n):
+            ac = min(max(a[i, k], 0.0), 1.0)
+            sa += ac * d[k]
+            sb += (1.0 - ac) * d[k]
+            cum_a[i, k + 1] = sa
+            cum_b[i, k + 1] = sb
+            moved[k] = max(moved[k], abs(a[i, k] - ac))
+    for k in range(n):
+        moved[k] *= d[k]
+    return np_sum(moved, 0, n)
 
 
 class _Search:
     """The records of one branch-and-bound run (``inst, lim, stack, memo, prog``), resumable between calls."""
 
-    def __init__(self, problem: BinApprox) -> None:
-        a = np.ascontiguousarray(problem.w_rel, dtype=float)
-        d = np.ascontiguousarray(problem.dt, dtype=float)
+    def __init__(self, problem: BinApprox, a: np.ndarray, d: np.ndarray, arrays: tuple, extra_arrays: tuple) -> None:
         m, n = a.shape
         self.m, self.n = m, n
-        smax, rmax, minup, prev = problem._arrays()
-        mindown, maxup, totup, trans, forbid = problem._extra_arrays()
-        extra = problem.has_extra_constraints
-        ac = np.clip(a, 0.0, 1.0)  # the look-ahead needs monotone cumulative sums
-        cum_a, cum_b = np.zeros((m, n + 1)), np.zeros((m, n + 1))
-        np.cumsum(ac * d, axis=1, out=cum_a[:, 1:])
-        np.cumsum((1.0 - ac) * d, axis=1, out=cum_b[:, 1:])
-        horizon = float(d.sum())
+        smax, rmax, minup, prev = arrays
+        mindown, maxup, totup, trans, forbid = extra_arrays
+        self.extra = extra = problem.has_extra_constraints
+        cum_a, cum_b = np.zeros((m, n + 1)), np.zeros((m, n + 1))  # the look-ahead needs monotone sums
+        clipped = _look_sums(a, d, cum_a, cum_b)
+        horizon = np_sum(d, 0, n)
         eta_tol = _ETA_RTOL * horizon
+        dmax = float(d.max())
         # clipping changes deficits by at most `clipped`; the margin keeps the bound valid
-        clipped = float((np.abs(a - ac).max(axis=0) * d).sum())
-        self.inst = _Instance(
-            a=a,
-            d=d,
-            cum_a=cum_a,
-            cum_b=cum_b,
-            eta_tol=eta_tol,
-            look_margin=4.0 * clipped + 2.0 * eta_tol + 1e-12 * horizon,
-        )
+        look_margin = 4.0 * clipped + 2.0 * eta_tol + 1e-12 * horizon
+        self.inst = _Instance(a=a, d=d, cum_a=cum_a, cum_b=cum_b, eta_tol=eta_tol, look_margin=look_margin)
         self.lim = _Limits(
             smax=smax,
             rmax=rmax,
             minup=minup,
-            dwell_tol=DWELL_RTOL * float(d.max()),
+            dwell_tol=DWELL_RTOL * dmax,
             use_look=bool(problem.max_switches is not None or problem.max_total_switches is not None),
             cmp_sw=problem.max_switches is not None,
             cmp_tot=problem.max_total_switches is not None,
@@ -498,12 +378,13 @@ class _Search:
             use_maxup=problem.max_up_time is not None,
             use_tot=problem.total_max_up_time is not None,
         )
-        self.memo = _new_memo(n, m, 1e-9 * float(d.max()), extra)
+        self.top_bits = max_bits(n, m)
+        self.memo: Memo = new_memo(min(FIRST_BITS, self.top_bits), self.top_bits, m, 1e-9 * dmax, extra)
         self.stack = _new_stack(n, m, prev, extra)
         self.prog = _Progress(
             best=np.full(n, -1, dtype=np.int64),
             eta=np.array([np.inf]),
-            state=np.array([0, 0, 0, 0], dtype=np.int64),
+            state=np.zeros(4, dtype=np.int64),
             cnt_off=np.zeros((m, n + 1), dtype=np.int64),
             cnt_on=np.zeros((m, n + 1), dtype=np.int64),
         )
@@ -514,7 +395,17 @@ class _Search:
         self.prog.state[2] = 1
 
     def run(self, budget: int) -> int:
-        return int(_bnb_run(self.inst, self.lim, self.stack, self.memo, self.prog, int(budget)))
+        """Search at most ``budget`` more nodes, growing the memo when it asks to; 1 if stopped early, else 0."""
+        stop = int(self.prog.state[1]) + int(budget)
+        inst, lim, stack, prog = tuple(self.inst), tuple(self.lim), tuple(self.stack), tuple(self.prog)
+        while True:
+            if _bnb_resume(inst, lim, stack, tuple(self.memo), prog, stop - int(self.prog.state[1])) == 0:
+                return 0
+            if self.memo.filled[0] < self.memo.filled[1]:
+                return 1
+            self.memo = grown_memo(self.memo, self.top_bits, self.extra)
+            if int(self.prog.state[1]) >= stop:
+                return 1
 
     def open_lower_bound(self) -> float:
         """Smallest lower bound (prefix error) over the children not yet explored."""
@@ -539,10 +430,22 @@ def _ensure_compiled() -> None:
     if _COMPILED:
         return
     tiny = BinApprox(np.array([[0.5, 0.5], [0.5, 0.5]]), 1.0).set_max_switches(1)
-    heuristic_incumbent(tiny)
-    s = _Search(tiny)
+    s = _start(tiny)
     s.run(100)
+    s.memo = grown_memo(s.memo, s.top_bits, s.extra)
     _COMPILED = True
+
+
+def _start(problem: BinApprox) -> _Search:
+    """The records of a new search on ``problem``, with the heuristics' incumbent set."""
+    a = np.ascontiguousarray(problem.w_rel, dtype=np.float64)
+    d = np.ascontiguousarray(problem.dt, dtype=np.float64)
+    arrays, extra = problem._arrays(), problem._extra_arrays()
+    s = _Search(problem, a, d, arrays, extra)
+    modes, _ = incumbent_of_arrays(problem, a, d, arrays, extra)
+    if modes is not None:
+        s.set_incumbent(modes, plan_error(a, d, modes))  # = rounding_error of the plan
+    return s
 
 
 def solve_bnb(problem: BinApprox, max_nodes: int | None = None, time_limit_s: float | None = None) -> CiaResult:
@@ -561,10 +464,7 @@ def solve_bnb(problem: BinApprox, max_nodes: int | None = None, time_limit_s: fl
     check_limits(max_nodes, time_limit_s)
     _ensure_compiled()
     t0 = time.perf_counter()
-    s = _Search(problem)
-    modes, _ = heuristic_incumbent(problem)
-    if modes is not None:
-        s.set_incumbent(modes, rounding_error(problem.w_rel, modes_to_w(modes, s.m), problem.dt))
+    s = _start(problem)
     trace = [(time.perf_counter() - t0, float(s.prog.eta[0]), 0.0)]  # eta >= 0: the trivial bound
     finished = False
     while True:
@@ -586,5 +486,5 @@ def solve_bnb(problem: BinApprox, max_nodes: int | None = None, time_limit_s: fl
     else:
         status, lb = "limit", s.open_lower_bound()
     solve_s = time.perf_counter() - t0
-    result = make_result(problem, w, status, int(s.prog.state[1]), solve_s, lb, "bnb")
-    return dataclasses.replace(result, anytime=(*trace, (solve_s, result.eta, result.lower_bound)))
+    eta = plan_error(s.inst.a, s.inst.d, s.prog.best) if have else None  # = rounding_error(w_rel, w, dt)
+    return make_result(problem, w, status, int(s.prog.state[1]), solve_s, lb, "bnb", trace=trace, eta=eta)

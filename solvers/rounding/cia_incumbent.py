@@ -11,58 +11,28 @@ that never makes a switch which would break a switch budget, a minimum up time o
 mode constraint (it gives up at a dead end); :func:`heuristic_incumbent` keeps the best feasible
 plan over a grid of thresholds.
 A good first incumbent lets :func:`solvers.rounding.cia_bnb.solve_bnb` prune from its first node.
+
+All of it runs in one compiled call (:func:`_best_incumbent`), and it returns exactly the plan of the
+plain loop "every heuristic, every threshold, keep a plan if ``is_feasible`` and strictly better":
+plans are checked by :func:`solvers.rounding.cia_check.plan_feasible` (``is_feasible`` compiled), a
+threshold rounding stops as soon as its error reaches the incumbent's (it could not replace it), and a
+threshold is skipped when it lies below the smallest gap that made a switch at the last threshold
+tried (it would make the same decisions, hence the same plan).
 """
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
 from numba import njit
 
-from .cia_problem import DWELL_RTOL, BinApprox, modes_to_w
-from .sum_up import rounding_error, sur
+from .cia_check import plan_error, plan_feasible
+from .cia_problem import DWELL_RTOL, BinApprox
+from .sum_up import _TIE_RTOL, _sur_modes
 
 __all__ = ["dwell_time_sur", "heuristic_incumbent", "threshold_rounding"]
-
-
-@njit(cache=True)
-def _allowed(i, c, k, d, e_up, run, off, maxup, totup, mindown, trans, forbid, tol):
-    """May mode i be active on interval k after current mode c (-1: none)?  Run-time / mode constraints."""
-    dk = d[k]
-    if forbid[i, k] or e_up[i] + dk > totup[i] + tol:
-        return False
-    if i == c:
-        return run + dk <= maxup[i] + tol
-    if dk > maxup[i] + tol:
-        return False
-    return c < 0 or (trans[c, i] and off[i] >= mindown[i] - tol)
-
-
-@njit(cache=True)
-def _choose(c, k, e, sw, tot, smax, rmax, forced, theta, variant, ok):
-    """Mode on interval k (threshold rule among the allowed modes ``ok``), -1 if none is possible."""
-    m = e.shape[0]
-    if c < 0 or forced:
-        if c >= 0:
-            return c if ok[c] else -1
-        j = -1
-        for i in range(m):
-            if ok[i] and (j < 0 or e[i] > e[j]):
-                j = i
-        return j
-    best = -1
-    if tot < rmax and sw[c] < smax[c]:
-        for i in range(m):
-            if i != c and ok[i] and sw[i] < smax[i] and (best < 0 or e[i] > e[best]):
-                best = i
-    if not ok[c]:
-        return best
-    if best >= 0:
-        go = e[best] - e[c] > theta if variant == 0 else (e[best] > theta or e[c] < -theta)
-        if go:
-            return best
-    return c
 
 
 @njit(cache=True)
@@ -75,46 +45,100 @@ def threshold_rounding(a, d, smax, rmax, minup, prev, dwell_tol, theta, variant,
     made; a forced switch (run or total up time exhausted, mode forbidden) goes to the allowed
     mode of largest deficit.  Writes the modes to ``out``, returns eta (inf: dead end, no plan).
     """
-    mindown, maxup, totup, trans, forbid = extra
+    work = _threshold_work(a, d)
+    return _threshold(d, smax, rmax, minup, prev, dwell_tol, theta, variant, out, extra, True, np.inf, work)
+
+
+@njit(cache=True)
+def _threshold_work(a, d):
+    """Inputs and scratch of :func:`_threshold`: the increments ``a[i, k] d[k]`` as (N, M), then per
+    mode the deficit, switch count, up time, off time, 'allowed' flag, and the span (1,)."""
     m, n = a.shape
-    e = np.zeros(m)
-    sw = np.zeros(m, dtype=np.int64)
-    e_up = np.zeros(m)  # time spent in each mode
-    off = np.full(m, np.inf)  # time since each mode was switched off
-    ok = np.zeros(m, dtype=np.bool_)
-    tot = 0
-    c = prev
-    dwell = np.inf
-    run = 0.0
-    eta = 0.0
+    inc = np.empty((n, m))
     for k in range(n):
         for i in range(m):
-            e[i] += a[i, k] * d[k]
-            ok[i] = _allowed(i, c, k, d, e_up, run, off, maxup, totup, mindown, trans, forbid, dwell_tol)
-        forced = c >= 0 and dwell < minup[c] - dwell_tol
-        j = _choose(c, k, e, sw, tot, smax, rmax, forced, theta, variant, ok)
+            inc[k, i] = a[i, k] * d[k]
+    return (
+        inc,
+        np.zeros(m),
+        np.zeros(m, dtype=np.int64),
+        np.zeros(m),
+        np.zeros(m),
+        np.ones(m, dtype=np.bool_),
+        np.zeros(1),
+    )
+
+
+@njit(cache=True)
+def _threshold(d, smax, rmax, minup, prev, dwell_tol, theta, variant, out, extra, use_extra, bound, work):
+    """:func:`threshold_rounding` on the increments in ``work`` (:func:`_threshold_work`), giving up
+    (inf) as soon as the error reaches ``bound``; without ``use_extra`` the run-time / mode
+    constraints are known to be unset (every mode allowed, their state not kept).  Leaves in
+    ``span[0]`` the smallest gap that made a switch (inf: none): every threshold in
+    ``[theta, span[0])`` makes the same decisions, so it gives the same plan.  (The per-interval
+    steps are written out: a call that takes arrays costs numba reference counting per interval.)"""
+    mindown, maxup, totup, trans, forbid = extra
+    inc, e, sw, e_up, off, ok, span = work  # e_up: time spent in each mode, off: since each was switched off
+    n, m = inc.shape
+    e[:], sw[:], e_up[:], off[:], ok[:], span[0] = 0.0, 0, 0.0, np.inf, True, np.inf
+    tot, c, dwell, run, eta, tol = 0, prev, np.inf, 0.0, 0.0, dwell_tol
+    for k in range(n):
+        dk = d[k]
+        for i in range(m):
+            e[i] += inc[k, i]
+            if use_extra:  # may mode i be active on interval k after c?  (run-time / mode constraints)
+                good = not forbid[i, k] and e_up[i] + dk <= totup[i] + tol
+                if i == c:
+                    ok[i] = good and run + dk <= maxup[i] + tol
+                else:
+                    ok[i] = good and dk <= maxup[i] + tol and (c < 0 or (trans[c, i] and off[i] >= mindown[i] - tol))
+        j = -1  # the mode on interval k: -1 if none is possible
+        if c < 0 or dwell < minup[c] - tol:  # a free first choice, or held by its minimum up time
+            if c >= 0:
+                j = c if ok[c] else -1
+            else:
+                for i in range(m):
+                    if ok[i] and (j < 0 or e[i] > e[j]):
+                        j = i
+        else:
+            if tot < rmax and sw[c] < smax[c]:  # the allowed mode of largest deficit that may be switched to
+                for i in range(m):
+                    if i != c and ok[i] and sw[i] < smax[i] and (j < 0 or e[i] > e[j]):
+                        j = i
+            if ok[c] and j >= 0:
+                # variant 1 switches if e[j] > theta or e[c] < -theta, i.e. if max(e[j], -e[c]) > theta
+                gap = e[j] - e[c] if variant == 0 else max(e[j], -e[c])
+                if gap > theta:
+                    span[0] = min(span[0], gap)
+                else:
+                    j = c
+            elif ok[c]:
+                j = c
         if j < 0:
             return np.inf
-        for i in range(m):
-            off[i] += d[k]
         if c >= 0 and j != c:
             sw[c] += 1
             sw[j] += 1
             tot += 1
-            off[c] = d[k]
         if j != c:
             dwell = 0.0
             run = 0.0
-        dwell += d[k]
-        run += d[k]
-        off[j] = np.inf
-        e_up[j] += d[k]
+        dwell += dk
+        if use_extra:
+            for i in range(m):
+                off[i] += dk
+            if c >= 0 and j != c:
+                off[c] = dk
+            run += dk
+            off[j] = np.inf
+            e_up[j] += dk
         c = j
-        e[j] -= d[k]
+        e[j] -= dk
         out[k] = j
         for i in range(m):
-            if abs(e[i]) > eta:
-                eta = abs(e[i])
+            eta = max(eta, abs(e[i]))
+        if eta >= bound:
+            return np.inf  # this plan cannot beat the bound
     return eta
 
 
@@ -167,30 +191,74 @@ def dwell_time_sur(a, d, minup, mindown, prev, tol, out):
     return eta
 
 
-def heuristic_incumbent(problem: BinApprox) -> tuple[np.ndarray | None, float]:
-    """Best of SUR (if feasible) and threshold rounding over a grid of thresholds; every plan
-    returned passes :meth:`BinApprox.is_feasible` (``(None, inf)`` if none does)."""
-    a = np.ascontiguousarray(problem.w_rel)
-    d = np.ascontiguousarray(problem.dt)
-    best_modes, best_eta = None, math.inf
-    w_sur = sur(a, d)
-    if problem.is_feasible(w_sur):
-        best_modes, best_eta = np.argmax(w_sur, axis=0), rounding_error(a, w_sur, d)
-    limited = problem.max_switches is not None or problem.max_total_switches is not None
-    if not limited and problem.min_up_time is None and not problem.has_extra_constraints:
-        return best_modes, best_eta
-    smax, rmax, minup, prev = problem._arrays()
-    extra = problem._extra_arrays()
-    tol = DWELL_RTOL * float(d.max())
-    out = np.zeros(d.size, dtype=np.int64)
-    if problem.min_up_time is not None or problem.min_down_time is not None:
+@functools.lru_cache(maxsize=64)
+def _unit_thetas(n: int) -> np.ndarray:
+    """The threshold grid of N intervals in units of max(dt): 60 geometric steps from 1e-2 to N (0 is tried too)."""
+    return np.geomspace(1e-2, n, 60)
+
+
+@njit(cache=True)
+def _best_incumbent(a, d, smax, rmax, minup, prev, tol, extra, kinds, unit_thetas, best):
+    """Best of SUR (if feasible), dwell-time SUR and the threshold roundings (``kinds`` = (try the
+    thresholds at all, try dwell-time SUR, run-time / mode constraints set)), each only if it passes
+    :func:`~solvers.rounding.cia_check.plan_feasible`.  Writes the modes to ``best``; returns the plan's
+    eta as its heuristic computed it (inf: no feasible plan)."""
+    thresholds, dwell, use_extra = kinds
+    work = _threshold_work(a, d)
+    out = _sur_modes(work[0], np.cumsum(d), d, _TIE_RTOL)  # work[0]: the increments SUR takes
+    best_eta = np.inf
+    if plan_feasible(out, d, smax, rmax, minup, prev, extra, tol):
+        best[:] = out
+        best_eta = plan_error(a, d, out)
+    if not thresholds:
+        return best_eta
+    if dwell:
         eta = dwell_time_sur(a, d, minup, extra[0], prev, tol, out)
-        if eta < best_eta and problem.is_feasible(modes_to_w(out, problem.n_modes)):
-            best_modes, best_eta = out.copy(), eta
-    thetas = np.concatenate([[0.0], float(d.max()) * np.geomspace(1e-2, d.size, 60)])
-    for variant in (0, 1):
-        for theta in thetas:
-            eta = threshold_rounding(a, d, smax, rmax, minup, prev, tol, float(theta), variant, out, extra)
-            if eta < best_eta and problem.is_feasible(modes_to_w(out, problem.n_modes)):
-                best_modes, best_eta = out.copy(), eta
-    return best_modes, best_eta
+        if eta < best_eta and plan_feasible(out, d, smax, rmax, minup, prev, extra, tol):
+            best[:] = out
+            best_eta = eta
+    dmax = d.max()
+    for variant in range(2):
+        same_below = -np.inf  # thresholds below this repeat the last plan
+        for t in range(unit_thetas.shape[0] + 1):
+            theta = 0.0 if t == 0 else dmax * unit_thetas[t - 1]
+            if theta < same_below:
+                continue  # same decisions, same plan: it cannot improve on the incumbent
+            eta = _threshold(d, smax, rmax, minup, prev, tol, theta, variant, out, extra, use_extra, best_eta, work)
+            same_below = work[6][0]
+            if eta < best_eta and plan_feasible(out, d, smax, rmax, minup, prev, extra, tol):
+                best[:] = out
+                best_eta = eta
+    return best_eta
+
+
+def heuristic_incumbent(problem: BinApprox) -> tuple[np.ndarray | None, float]:
+    """Best of SUR (if feasible), dwell-time SUR (with dwell times) and threshold rounding over a
+    grid of thresholds (with any constraint); every plan returned passes :meth:`BinApprox.is_feasible`
+    (``(None, inf)`` if none does).  Runs in one compiled call."""
+    a = np.ascontiguousarray(problem.w_rel, dtype=np.float64)
+    d = np.ascontiguousarray(problem.dt, dtype=np.float64)
+    return incumbent_of_arrays(problem, a, d, problem._arrays(), problem._extra_arrays())
+
+
+def incumbent_of_arrays(
+    problem: BinApprox,
+    a: np.ndarray,
+    d: np.ndarray,
+    arrays: tuple[np.ndarray, int, np.ndarray, int],
+    extra: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray],
+) -> tuple[np.ndarray | None, float]:
+    """:func:`heuristic_incumbent` on the arrays the search already holds (contiguous float64 ``a``,
+    ``d``, ``problem._arrays()``, ``problem._extra_arrays()``)."""
+    smax, rmax, minup, prev = arrays
+    limited = problem.max_switches is not None or problem.max_total_switches is not None
+    use_extra = problem.has_extra_constraints
+    kinds = (
+        limited or problem.min_up_time is not None or use_extra,
+        problem.min_up_time is not None or problem.min_down_time is not None,
+        use_extra,
+    )
+    best = np.empty(d.shape[0], dtype=np.int64)
+    tol = DWELL_RTOL * float(d.max())
+    eta = _best_incumbent(a, d, smax, rmax, minup, prev, tol, extra, kinds, _unit_thetas(d.shape[0]), best)
+    return (best, float(eta)) if eta < math.inf else (None, math.inf)

@@ -9,10 +9,11 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from formulations.problem import mode_changes
 
-from .sum_up import _check_dt, _check_w_rel, is_sos1, rounding_error
+from .sum_up import _NEG_TOL, _SUM_TOL, _check_dt, _check_w_rel, is_sos1, rounding_error
 
 _UNLIMITED = 1 << 40  # "no switch limit" inside the compiled search (no overflow: counts <= N)
 DWELL_RTOL = 1e-9  # dwell-time tolerance, relative to max(dt)
@@ -26,6 +27,38 @@ def _is_int(x: object) -> bool:
     return isinstance(x, (int, np.integer)) and not isinstance(x, (bool, np.bool_))
 
 
+@njit(cache=True)
+def _simplex_columns(a, neg_tol, sum_tol):
+    """True if every entry is finite and >= -neg_tol and every column sums to 1 within sum_tol
+    (one pass; the checks of ``sum_up._check_w_rel``, which names the first failure)."""
+    m, n = a.shape
+    for k in range(n):
+        total = 0.0
+        for i in range(m):
+            x = a[i, k]
+            if not np.isfinite(x) or x < -neg_tol:
+                return False
+            total += x
+        if abs(total - 1.0) > sum_tol:
+            return False
+    return True
+
+
+def _relaxed_control(w_rel: np.ndarray) -> np.ndarray:
+    """A validated float64 C-contiguous copy of ``w_rel`` (``ValueError`` as from ``_check_w_rel``)."""
+    a = np.array(w_rel, dtype=np.float64)
+    if a.ndim == 2 and a.size > 0 and _simplex_columns(a, _NEG_TOL, _SUM_TOL):
+        return a
+    return np.ascontiguousarray(_check_w_rel(a))  # raises the precise error (or accepts a rounding tie)
+
+
+def _grid(dt: float | np.ndarray, n: int) -> np.ndarray:
+    """Interval lengths of shape (N,) (``ValueError`` as from ``_check_dt``); a positive scalar is fast."""
+    if isinstance(dt, (float, int)) and not isinstance(dt, bool) and math.isfinite(dt) and dt > 0:
+        return np.full(n, float(dt))
+    return np.ascontiguousarray(_check_dt(dt, n))
+
+
 class BinApprox:
     """A CIA instance: relaxed control ``w_rel`` (M, N), interval lengths ``dt`` and constraints.
 
@@ -34,9 +67,9 @@ class BinApprox:
     """
 
     def __init__(self, w_rel: np.ndarray, dt: float | np.ndarray) -> None:
-        self.w_rel = _check_w_rel(w_rel).copy()
+        self.w_rel = _relaxed_control(w_rel)
         self.n_modes, self.n_intervals = self.w_rel.shape
-        self.dt = _check_dt(dt, self.n_intervals)
+        self.dt = _grid(dt, self.n_intervals)
         self.max_switches: np.ndarray | None = None  # (M,) int64 or None
         self.max_total_switches: int | None = None
         self.min_up_time: np.ndarray | None = None  # (M,) float or None
@@ -298,25 +331,37 @@ def modes_to_w(modes: np.ndarray, m: int) -> np.ndarray:
 
 
 def make_result(
-    problem: BinApprox, w: np.ndarray | None, status: str, nodes: int, solve_s: float, lower_bound: float, method: str
+    problem: BinApprox,
+    w: np.ndarray | None,
+    status: str,
+    nodes: int,
+    solve_s: float,
+    lower_bound: float,
+    method: str,
+    trace: list[tuple[float, float, float]] | None = None,
+    eta: float | None = None,
 ) -> CiaResult:
+    """The result of a solve.  ``eta``: ``rounding_error`` of ``w`` if the caller has it (else computed);
+    with ``trace`` the result's ``anytime`` is the trace plus ``(solve_s, eta, lower bound)``."""
     if w is None:
         w_out = np.full(problem.w_rel.shape, np.nan)
         eta = math.inf
     else:
         w_out = w
-        eta = rounding_error(problem.w_rel, w, problem.dt)
+        eta = float(rounding_error(problem.w_rel, w, problem.dt) if eta is None else eta)
     if status == "ok":
         lower_bound = eta
-    lower_bound = min(lower_bound, eta)
+    lower_bound = float(min(lower_bound, eta))
+    anytime = () if trace is None else (*trace, (float(solve_s), eta, lower_bound))
     return CiaResult(
         w=w_out,
-        eta=float(eta),
+        eta=eta,
         status=status,
         nodes=int(nodes),
         solve_s=float(solve_s),
-        lower_bound=float(lower_bound),
+        lower_bound=lower_bound,
         method=method,
+        anytime=anytime,
     )
 
 

@@ -1,14 +1,18 @@
 """Where runs execute: every run in its own worker process, serially, on local cores, or on Dask.
 
-:func:`execute_isolated` is the unit: it starts ``python -m benchmark.worker`` for one case,
-waits at most ``timeout_s`` (then kills the worker's process group: a ``timeout`` row), and
-turns a worker that died (segfault, ``abort()``, out-of-memory kill) into an ``error`` row with
-the signal and the last lines the worker printed. It always returns a row.
+:func:`execute_isolated` is the unit: it starts a worker process for one case, waits at most
+``timeout_s`` (then kills the worker's process group: a ``timeout`` row), and turns a worker that
+died (segfault, ``abort()``, out-of-memory kill) into an ``error`` row with the signal and the
+last lines the worker printed. It always returns a row. The worker is forked from a fork server
+(:mod:`benchmark.forkserver`: the harness's modules already imported, a run starts in
+milliseconds) when one is given, else it is a fresh interpreter, ``python -m benchmark.worker``.
 
 Executors run many cases and yield each result as it finishes, so the caller stores it at once:
-:class:`LocalExecutor` (``--jobs N``: N worker processes at a time, driven by threads that only
-wait) and :class:`DaskExecutor` (``--scheduler tcp://HOST:PORT`` or ``local``: the same
-``execute_isolated`` as a Dask task, so a crash kills a worker process, never a Dask worker).
+:class:`LocalExecutor` (``--jobs N``: N worker processes at a time, forked from one fork server
+that lives as long as its :meth:`~LocalExecutor.run`, driven by threads that only wait; fresh
+interpreters where no fork server can run) and :class:`DaskExecutor` (``--scheduler
+tcp://HOST:PORT`` or ``local``: ``execute_isolated`` as a Dask task, each run a fresh interpreter,
+so a crash kills a worker process, never a Dask worker).
 
 Trust: Dask sends results back pickled, and unpickling runs code, so the cluster is code you
 trust, like a suite file. What comes back is checked to be the run's RunResult before it is stored.
@@ -16,11 +20,11 @@ trust, like a suite file. What comes back is checked to be the run's RunResult b
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import shutil
 import signal
-import subprocess
 import sys
 import tempfile
 import threading
@@ -29,14 +33,22 @@ from collections.abc import Callable, Iterable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ThreadPoolExecutor, wait
 from dataclasses import asdict, dataclass
 from pathlib import Path
+from typing import IO
 
 import pandas as pd
 
+import formulations
+import solvers
 from formulations.errors import MiocpBenchError
+from formulations.spec import options_json
+from solvers.backends.sur import WORKERS_ENV
 from solvers.base import NOTICE_ENV
+from solvers.mpc.parallel import available_cores
 
+from .forkserver import Forked, ForkServer, ForkServerError
 from .runner import Case, base_row, run_case
 from .storage import ResultsStore
+from .worker import FreshWorker
 
 NOTICES_FILE = "notices.txt"
 NOTICE_POLL_S = 0.25
@@ -75,17 +87,24 @@ def worker_path() -> list[str]:
     return kept
 
 
-def _worker_env(folder: Path) -> dict[str, str]:
+def _worker_env(folder: Path | None, cores: int | None = None) -> dict[str, str]:
     """The worker's import path (:func:`worker_path`), one BLAS/OpenMP thread per run so that
     ``--jobs N`` means N busy cores, not N x threads, and the file the worker's notices go to
-    (:func:`solvers.base.notify`)."""
+    (:func:`solvers.base.notify`; none for the fork server, whose arrow allocator is also told
+    not to start its background thread). ``cores``: the cores one run may use for its own worker
+    processes (``sur``'s ``workers=auto``, via $MIOCP_BENCH_WORKERS) when runs share the machine."""
     env = dict(os.environ)
-    env[NOTICE_ENV] = str(folder / NOTICES_FILE)
     env["PYTHONPATH"] = os.pathsep.join(worker_path())
     env.pop("PYTHONSTARTUP", None)
     env["MIOCP_BENCH_PARENT_PID"] = str(os.getpid())  # the worker exits if this process is already gone
     for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS"):
         env.setdefault(var, "1")
+    if cores is not None:
+        env.setdefault(WORKERS_ENV, str(cores))
+    if folder is None:
+        env.setdefault("JE_ARROW_MALLOC_CONF", "background_thread:false")
+    else:
+        env[NOTICE_ENV] = str(folder / NOTICES_FILE)
     return env
 
 
@@ -104,12 +123,8 @@ def _tail(text: str, lines: int = OUTPUT_TAIL_LINES) -> str:
     return " | ".join(kept[max(0, fatal - 3) : fatal + 6] if fatal is not None else kept[-lines:])
 
 
-def _kill_group(proc: subprocess.Popen) -> None:
-    try:
-        os.killpg(proc.pid, signal.SIGKILL)
-    except (ProcessLookupError, PermissionError):
-        pass
-    proc.wait()
+Worker = FreshWorker | Forked
+"""A running worker process: ``pid``, ``wait(timeout) -> bool``, ``kill()``, ``returncode``, ``lost``."""
 
 
 class _LiveWorkers:
@@ -117,21 +132,22 @@ class _LiveWorkers:
 
     def __init__(self):
         self._lock = threading.Lock()
-        self._procs: set[subprocess.Popen] = set()
+        self._workers: set[Worker] = set()
 
-    def add(self, proc: subprocess.Popen) -> None:
+    def add(self, proc: Worker) -> None:
         with self._lock:
-            self._procs.add(proc)
+            self._workers.add(proc)
 
-    def discard(self, proc: subprocess.Popen) -> None:
+    def discard(self, proc: Worker) -> None:
         with self._lock:
-            self._procs.discard(proc)
+            self._workers.discard(proc)
 
     def kill_all(self) -> None:
+        """SIGKILL to every live worker's process group (the threads waiting on them then return)."""
         with self._lock:
-            procs = list(self._procs)
-        for proc in procs:
-            _kill_group(proc)
+            workers = list(self._workers)
+        for proc in workers:
+            proc.kill()
 
 
 LIVE = _LiveWorkers()
@@ -194,54 +210,79 @@ class _Notices:
                 self.on_notice(self.case, line)
 
 
-def _wait(proc: subprocess.Popen, timeout_s: float | None, notices: _Notices) -> bool:
-    """Wait for the worker (handing on its notices); True if it was killed at ``timeout_s``."""
+def _wait(proc: Worker, timeout_s: float | None, notices: _Notices) -> bool:
+    """Wait for the worker (handing on its notices); True if it was killed at ``timeout_s``. The
+    wait ends as soon as the worker does."""
     deadline = None if timeout_s is None else time.monotonic() + timeout_s
     while True:
         left = None if deadline is None else deadline - time.monotonic()
-        try:
-            proc.wait(timeout=NOTICE_POLL_S if left is None else max(0.0, min(NOTICE_POLL_S, left)))
+        if proc.wait(NOTICE_POLL_S if left is None else max(0.0, min(NOTICE_POLL_S, left))):
             notices.poll()
             return False
-        except subprocess.TimeoutExpired:
-            notices.poll()
-            if left is not None and left <= NOTICE_POLL_S:
-                _kill_group(proc)
-                return True
+        notices.poll()
+        if left is not None and left <= NOTICE_POLL_S:
+            proc.kill()
+            proc.wait()
+            return True
 
 
-def execute_isolated(case: Case, timeout_s: float | None = None, on_notice: Notice | None = None) -> RunResult:
-    """Run one case in a fresh worker process; always returns a row (ok, timeout or error). The
-    worker's notices go to ``on_notice`` while it runs, and into the run's output."""
+def _start(folder: Path, out: IO[bytes], server: ForkServer | None, cores: int | None) -> Worker:
+    """The worker of the run in ``folder``: forked from ``server``, else (or if that server died
+    by itself) a fresh interpreter; its output goes to ``out``."""
+    if server is not None:
+        try:
+            return server.spawn(folder, _worker_env(folder, cores), worker_path())
+        except ForkServerError:
+            if server.stopped:  # the suite is being interrupted: no new runs
+                raise
+    return FreshWorker.start(folder, out, _worker_env(folder, cores))
+
+
+def execute_isolated(
+    case: Case,
+    timeout_s: float | None = None,
+    on_notice: Notice | None = None,
+    server: ForkServer | None = None,
+    cores: int | None = None,
+) -> RunResult:
+    """Run one case in its own worker process (forked from ``server`` when given, else a fresh
+    interpreter); always returns a row (ok, timeout or error). The worker's notices go to
+    ``on_notice`` while it runs, and into the run's output. ``cores`` caps the processes the run
+    starts itself (None: all cores; see :func:`_worker_env`)."""
     folder = _run_folder()
     start = time.perf_counter()
     try:
         (folder / "case.json").write_text(json.dumps(asdict(case)), encoding="utf-8")
         notices = _Notices(folder / NOTICES_FILE, case, on_notice)
         with open(folder / "output.log", "w+b") as out:
-            proc = subprocess.Popen(
-                [sys.executable, "-P", "-m", "benchmark.worker", str(folder)],
-                stdin=subprocess.DEVNULL,
-                stdout=out,
-                stderr=subprocess.STDOUT,
-                env=_worker_env(folder),
-                start_new_session=True,
-            )
+            proc = _start(folder, out, server, cores)
             LIVE.add(proc)
             try:
                 timed_out = _wait(proc, timeout_s, notices)
             finally:
                 LIVE.discard(proc)
+                proc.close()
             out.seek(0)
             output = out.read().decode("utf-8", errors="replace")
         output = "".join(f"notice: {line}\n" for line in notices.seen) + output
-        return _result(case, folder, proc.returncode, timed_out, timeout_s, output, time.perf_counter() - start)
+        return _result(case, folder, proc, timed_out, timeout_s, output, time.perf_counter() - start)
     finally:
         shutil.rmtree(folder, ignore_errors=True)
 
 
+def _death(proc: Worker) -> str:
+    """How a worker that left no row ended."""
+    returncode = proc.returncode
+    if proc.lost or returncode is None:
+        return "worker process lost: the fork server that started it died (the run got SIGKILL)"
+    if returncode < 0:
+        why = f"worker process died: {_signal_name(returncode)}"
+        return why + (" (killed: out of memory, or by hand)" if returncode == -signal.SIGKILL else "")
+    return f"worker process exited with code {returncode} without a result"
+
+
 def _result(
-    case: Case, folder: Path, returncode: int, timed_out: bool, timeout_s: float | None, output: str, wall_s: float
+    case: Case, folder: Path, proc: Worker, timed_out: bool, timeout_s: float | None, output: str, wall_s: float
 ) -> RunResult:
     row_file, traj_file = folder / "row.json", folder / "trajectory.parquet"
     if timed_out:
@@ -253,13 +294,7 @@ def _result(
         frame = pd.read_parquet(traj_file) if traj_file.exists() else None
         return RunResult(case, row, frame, output, wall_s)
     row = base_row(case)
-    if returncode < 0:
-        why = f"worker process died: {_signal_name(returncode)}"
-        if returncode == -signal.SIGKILL:
-            why += " (killed: out of memory, or by hand)"
-    else:
-        why = f"worker process exited with code {returncode} without a result"
-    tail = _tail(output)
+    why, tail = _death(proc), _tail(output)
     row.update(status="error", error=f"{why}; its last output: {tail}" if tail else why)
     return RunResult(case, row, None, output, wall_s)
 
@@ -308,7 +343,8 @@ class InProcessExecutor:
 
 
 class LocalExecutor:
-    """``jobs`` worker processes at a time on this machine; results in completion order."""
+    """``jobs`` worker processes at a time on this machine, forked from one fork server (fresh
+    interpreters where none can run); results in completion order."""
 
     def __init__(self, jobs: int = 1):
         if jobs < 1:
@@ -325,19 +361,58 @@ class LocalExecutor:
     def run(
         self, cases: Iterable[Case], timeout_s: float | None = None, on_notice: Notice | None = None
     ) -> Iterator[RunResult]:
+        """Run ``cases``, ``jobs`` at a time; the fork server lives until the last one is done."""
         pending = list(cases)
+        if not pending:
+            return
+        server = start_fork_server(pending, on_notice)
+        cores = max(1, available_cores() // self.jobs) if self.jobs > 1 else None  # runs share the cores
         with ThreadPoolExecutor(max_workers=self.jobs, thread_name_prefix="miocp-run") as pool:
             running: set[Future] = set()
+
+            def start_more() -> None:
+                while pending and len(running) < self.jobs:
+                    running.add(pool.submit(execute_isolated, pending.pop(0), timeout_s, on_notice, server, cores))
+
             try:
                 while pending or running:
-                    while pending and len(running) < self.jobs:
-                        running.add(pool.submit(execute_isolated, pending.pop(0), timeout_s, on_notice))
+                    start_more()
                     done, running = wait(running, return_when=FIRST_COMPLETED)
                     for future in done:
-                        yield future.result()
+                        result = future.result()
+                        start_more()  # the next run goes on while the caller stores this one
+                        yield result
             finally:  # interrupted (Ctrl-C, an exception in the caller): no orphan workers
                 pending.clear()
                 LIVE.kill_all()
+                if server is not None:
+                    server.stop()
+
+
+def _plugin_modules(cases: Sequence[Case]) -> list[str]:
+    """The modules of the cases' scenario builders and solver classes (this process imported them
+    when it expanded the cases); names that do not resolve are left out."""
+    modules = []
+    for name in sorted({c.scenario for c in cases}):
+        with contextlib.suppress(Exception):  # a broken plugin is reported by its runs
+            modules.append(formulations.get(name).builder.__module__)
+    for name in sorted({c.solver for c in cases}):
+        with contextlib.suppress(Exception):
+            modules.append(solvers.get(name).__module__)
+    return list(dict.fromkeys(modules))
+
+
+def start_fork_server(cases: Sequence[Case], on_notice: Notice | None = None) -> ForkServer | None:
+    """A started fork server for ``cases`` (their plugin modules imported, their problems built
+    where every run of one is the same), or None where none can run (said as a notice of the first
+    case); stop it with :meth:`ForkServer.stop`."""
+    try:
+        problems = {(c.scenario, options_json(c.scenario_options)): c.scenario_options for c in cases}
+        return ForkServer.start(_worker_env(None), _plugin_modules(cases), [(k[0], v) for k, v in problems.items()])
+    except ForkServerError as exc:
+        if on_notice is not None:
+            on_notice(cases[0], f"no fork server ({exc}): every run starts a fresh interpreter")
+        return None
 
 
 CONNECT_TIMEOUT_S = 10
@@ -434,7 +509,9 @@ class DaskExecutor:
             with self:
                 yield from self.run(cases, timeout_s)
             return
-        futures = {self.client.submit(execute_isolated, case, timeout_s, pure=False): case for case in cases}
+        futures = {  # a Dask worker machine runs several runs at once: each on one core
+            self.client.submit(execute_isolated, case, timeout_s, None, None, 1, pure=False): case for case in cases
+        }
         try:
             for future in as_completed(futures):
                 case = futures[future]

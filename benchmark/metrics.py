@@ -29,25 +29,22 @@ import numpy as np
 from formulations.mode_rules import count_violations
 from formulations.problem import Problem
 
-from .simulate import Trajectory, evaluate_outputs
+from .simulate import Trajectory, at_nodes, evaluate_outputs
 
 
 def _constraint_values(problem: Problem, traj: Trajectory) -> tuple[np.ndarray, np.ndarray]:
     """Soft and hard constraint values at every sample time, shapes (n + 1, n_soft) and (n + 1, n_hard);
     a mode-dependent row is w_j g there, w_j of the interval that starts at the node (0 where the plan
     has its mode off, and at the last node: it cannot be violated there)."""
-    u = traj.node_controls(problem)
-    soft, hard = [], []
-    for k, (x, uk, p, t) in enumerate(zip(traj.x, u, traj.p_true, traj.t_s)):
-        wk = traj.w[k] if k < len(traj.w) else np.zeros(problem.nw)  # the last node starts no interval
-        soft.append(
-            np.asarray(problem.soft_constraint_function(x, uk, p, t)).reshape(-1) * problem.mode_factor(wk, True)
-        )
-        hard.append(
-            np.asarray(problem.hard_constraint_function(x, uk, p, t)).reshape(-1) * problem.mode_factor(wk, False)
-        )
     n = len(traj.t_s)
-    return np.asarray(soft).reshape(n, -1), np.asarray(hard).reshape(n, -1)
+    w = np.vstack([np.asarray(traj.w, float).reshape(-1, problem.nw), np.zeros((1, problem.nw))])[:n]
+    w = np.nan_to_num(w, nan=1.0)  # no plan known: the row counts
+    values = []
+    for soft, function in ((True, problem.soft_constraint_function), (False, problem.hard_constraint_function)):
+        modes = problem.constraint_modes(soft)
+        factor = np.where(modes >= 0, w[:, np.maximum(modes, 0)], 1.0) if modes.size else np.ones((n, 0))
+        values.append(at_nodes(function, problem, traj)[0].reshape(n, -1) * factor)
+    return values[0], values[1]
 
 
 def _dt(problem: Problem, traj: Trajectory) -> float:

@@ -15,6 +15,7 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass, field
 
+import casadi as ca
 import numpy as np
 import pandas as pd
 
@@ -121,11 +122,28 @@ class Trajectory:
         return pd.DataFrame(frame)
 
 
+def at_nodes(function: ca.Function, problem: Problem, traj: Trajectory) -> list[np.ndarray]:
+    """A function f(x, u, p, t) of the problem at every sample time of ``traj``, with the ground-truth
+    parameters: one (n_nodes, size) array per output (entries of a matrix output row by row). One
+    call of the function mapped over the nodes: the numbers of one call per node, without the
+    conversions of a call per node."""
+    u = traj.node_controls(problem)
+    n = len(traj.t_s)
+    args = [np.asarray(a, float).reshape(n, -1).T for a in (traj.x, u, traj.p_true, traj.t_s)]
+    outputs = function.map(n)(*args)
+    outputs = outputs if isinstance(outputs, (list, tuple)) else [outputs]
+    values = []
+    for k, value in enumerate(outputs):
+        rows, cols = function.size_out(k)
+        values.append(np.asarray(value, float).reshape(rows, n, cols).transpose(1, 0, 2).reshape(n, -1))
+    return values
+
+
 def evaluate_outputs(problem: Problem, traj: Trajectory) -> dict[str, np.ndarray]:
     """The problem's named outputs at each sample time, with the ground-truth parameters."""
-    u = traj.node_controls(problem)
-    rows = [problem.output_function(x, uk, p, t) for x, uk, p, t in zip(traj.x, u, traj.p_true, traj.t_s)]
-    return {name: np.array([np.asarray(r[k]).reshape(-1) for r in rows]) for k, name in enumerate(problem.outputs)}
+    if not problem.outputs:
+        return {}
+    return dict(zip(problem.outputs, at_nodes(problem.output_function, problem, traj)))
 
 
 def _valid_plan(problem: Problem, sol: Solution) -> str:
@@ -137,10 +155,12 @@ def _valid_plan(problem: Problem, sol: Solution) -> str:
         return f"mode plan has shape {w.shape}, expected {(problem.n_intervals, problem.nw)}"
     if not np.isfinite(w).all():
         return "mode plan is not finite"
-    for sl, group in zip(problem.group_slices, problem.mode_groups):
-        part = w[:, sl]
-        if not (np.isin(part, (0.0, 1.0)).all() and np.allclose(part.sum(axis=1), 1.0)):
-            return f"mode plan of group {group.name!r} is not binary SOS1"
+    binary = (w == 0.0) | (w == 1.0)
+    starts = [sl.start for sl in problem.group_slices]
+    one_per_group = np.abs(np.add.reduceat(w, starts, axis=1) - 1.0) <= 1e-8 + 1e-5  # np.allclose's test
+    if not (binary.all() and one_per_group.all()):
+        bad = np.flatnonzero(~(np.logical_and.reduceat(binary, starts, axis=1) & one_per_group).all(axis=0))[0]
+        return f"mode plan of group {problem.mode_groups[bad].name!r} is not binary SOS1"
     if np.shape(sol.u) != (problem.n_intervals, problem.nu) or not np.isfinite(sol.u).all():
         return (
             f"control plan has shape {np.shape(sol.u)} or is not finite, expected {(problem.n_intervals, problem.nu)}"

@@ -406,6 +406,8 @@ class ResultsStore:
             self.lock.release()
             raise
         self._rows = found.rows
+        self._normalised = False
+        """Whether ``_rows`` is already :func:`normalise`'d (after the first append)."""
         self.missing_trajectories = found.missing_trajectories
         self.trajectory_dir = self.directory / "trajectories"
         sweep_temporary_files(self.directory)
@@ -451,19 +453,15 @@ class ResultsStore:
             _atomic_write(path, lambda p: trajectory.to_parquet(p, index=False))
         elif path is not None and path.is_file():
             path.unlink()  # the new run of this case has no trajectory: do not leave the old one
-        new = pd.DataFrame([row])
-        if run_id and "run_id" in self._rows:
-            self._rows = self._rows[self._rows["run_id"] != run_id]
+        new = normalise(pd.DataFrame([row]))
+        kept = self._rows if self._normalised else normalise(self._rows)
+        if run_id and "run_id" in kept:
+            kept = kept[kept["run_id"] != run_id]
         self.missing_trajectories = [r for r in self.missing_trajectories if r != run_id]
-        self._rows = (
-            normalise(new)
-            if self._rows.empty
-            else pd.concat([normalise(self._rows), normalise(new)], ignore_index=True)
-        )
-        rows = self.rows
+        rows = new if kept.empty else pd.concat([kept, new], ignore_index=True)  # two normalised: normalised
         _atomic_write(self.directory / "results.parquet", lambda p: rows.to_parquet(p, index=False))
         _atomic_write(self.directory / "results.csv", lambda p: rows.to_csv(p, index=False))
-        self._rows = rows
+        self._rows, self._normalised = rows, True
 
     def trajectory(self, run_id: str) -> pd.DataFrame:
         """The stored trajectory of one run."""

@@ -173,22 +173,26 @@ class NsbWorld:
         self.n_robots = n_robots
         self.sensing_radius_m = sensing_radius_m
         self.predictor = predictor
+        self._start_m = np.array([o.position_m for o in self.obstacles], float).reshape(-1, 2)
+        self._velocity_mps = np.array([o.velocity_mps for o in self.obstacles], float).reshape(-1, 2)
 
     def positions(self, t_s: float) -> np.ndarray:
-        """True obstacle positions at t, shape (n_obstacles, 2)."""
-        return np.array([o.at(t_s) for o in self.obstacles]).reshape(-1, 2)
+        """True obstacle positions at t, shape (n_obstacles, 2) (each :meth:`Obstacle.at`)."""
+        return self._start_m + t_s * self._velocity_mps
 
     def _sense(self, t_s: float, x: np.ndarray, radius_m: float, memory: dict | None) -> np.ndarray:
+        """Per robot: the closest obstacle within ``radius_m`` (the first of equals), all robots at once."""
         obstacles = self.positions(t_s)
+        robots = x[: 2 * self.n_robots].reshape(self.n_robots, 2)
         p = np.zeros((self.n_robots, len(PARAMS_PER_ROBOT)))
-        for i in range(self.n_robots):
-            robot = x[2 * i : 2 * i + 2]
-            dist = np.linalg.norm(obstacles - robot, axis=1) if len(obstacles) else np.zeros(0)
-            seen = np.flatnonzero(dist <= radius_m)
-            if seen.size == 0:
-                p[i] = [robot[0] + UNSEEN_OFFSET_M, robot[1], 0.0, 0.0, 0.0, t_s]
-                continue
-            k = int(seen[np.argmin(dist[seen])])
+        p[:, 0], p[:, 1], p[:, 5] = robots[:, 0] + UNSEEN_OFFSET_M, robots[:, 1], t_s
+        if not len(obstacles):
+            return p.reshape(-1)
+        dist = np.linalg.norm(obstacles[None, :, :] - robots[:, None, :], axis=2)
+        seen = dist <= radius_m
+        nearest = np.where(seen, dist, np.inf).argmin(axis=1)
+        for i in np.flatnonzero(seen.any(axis=1)).tolist():
+            k = int(nearest[i])
             velocity = np.zeros(2)
             if memory is not None and self.predictor == "constant_velocity":
                 previous = memory.get((i, k))

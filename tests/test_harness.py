@@ -1,5 +1,6 @@
 """The harness at scale: worker isolation, timeouts, kill -9 and --resume, corrupted folders,
---jobs and Dask, suites from TOML, progress and logs. End to end through the real CLI."""
+--jobs and Dask, suites from TOML, progress and logs. End to end through the real CLI, and the
+fork server that starts the runs (crashes, timeouts, output, no processes left behind)."""
 
 from __future__ import annotations
 
@@ -9,11 +10,14 @@ import signal
 import subprocess
 import sys
 import time
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import pandas as pd
 import pytest
 
+from benchmark.executor import LocalExecutor
+from benchmark.forkserver import ForkServer
 from benchmark.runner import Case, run_case
 from benchmark.storage import RESULT_COLUMNS, check_folder
 from tests_helpers import TESTS, run_cli
@@ -146,6 +150,7 @@ def test_a_run_killed_with_sigkill_resumes_with_every_run_exactly_once(tmp_path)
     _wait_for_rows(out, 3, proc, mid_run=lambda: any(tmp.glob(f"miocp-run-{proc.pid}-*")))
     proc.send_signal(signal.SIGKILL)
     proc.wait()
+    _assert_gone(proc.pid)  # the fork server and the run it had forked die with the suite process
     before = check_folder(out)  # intact after the kill
     assert 3 <= len(before) < 8
     assert len(list(tmp.glob(f"miocp-run-{proc.pid}-*"))) == 1  # the killed run's exchange folder is left over
@@ -391,3 +396,188 @@ def test_builtin_suites_are_declared_in_toml_and_load():
 def test_results_columns_are_the_contract_plus_run_id(fault_run):
     out, _, _ = fault_run
     assert list(stored(out).columns) == RESULT_COLUMNS + ["run_id"]
+
+
+# ----------------------------------------------------------------- the fork server
+
+
+def started_for(pid: int) -> list[int]:
+    """Live processes started for the suite process ``pid``: the fork server and the runs it forked
+    carry ``MIOCP_BENCH_PARENT_PID=pid`` in their environment (a zombie shows none)."""
+    marker = f"MIOCP_BENCH_PARENT_PID={pid}".encode()
+    found = []
+    for environ in Path("/proc").glob("[0-9]*/environ"):
+        try:
+            if marker in environ.read_bytes().split(b"\0"):
+                found.append(int(environ.parent.name))
+        except OSError:
+            pass  # gone meanwhile, or not ours
+    return found
+
+
+def _assert_gone(pid: int, limit_s: float = 10) -> None:
+    deadline = time.monotonic() + limit_s
+    while started_for(pid) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert not started_for(pid), f"processes of suite process {pid} left behind: {started_for(pid)}"
+
+
+needs_proc = pytest.mark.skipif(not Path("/proc/self/environ").exists(), reason="finds processes through /proc")
+
+
+@pytest.fixture
+def spawned(monkeypatch) -> list[int]:
+    """The pids of the runs the fork server forked during the test."""
+    pids: list[int] = []
+    spawn = ForkServer.spawn
+
+    def spy(self, *args, **kwargs):
+        run = spawn(self, *args, **kwargs)
+        pids.append(run.pid)
+        return run
+
+    monkeypatch.setattr(ForkServer, "spawn", spy)
+    return pids
+
+
+def _run(cases: list[Case], jobs: int = 1, timeout_s: float | None = None) -> tuple[dict, list[str]]:
+    notices: list[str] = []
+    results = LocalExecutor(jobs).run(cases, timeout_s, on_notice=lambda case, line: notices.append(line))
+    return {r.case.solver: r for r in results}, notices
+
+
+@needs_proc
+def test_forked_runs_crash_and_time_out_alone_and_leave_nothing_behind(spawned):
+    faults = [f for f in FAULTS if "OomKilled" not in f]  # SIGKILL: as a timeout's kill, covered by the CLI test
+    cases = [Case("nsb_encounter", s, {}, "open_loop") for s in ["logic", *faults, "plugins_for_tests:NoticeSolver"]]
+    results, notices = _run(cases, jobs=2, timeout_s=5)
+    assert len(spawned) == len(cases)  # every run forked from the server, none in a fresh interpreter
+    rows = {solver: r.row for solver, r in results.items()}
+    abort = rows["plugins_for_tests:AbortingSolver"]
+    assert abort["status"] == "error" and "SIGABRT" in abort["error"]
+    assert "about to abort" in abort["error"]  # the run's stdout
+    assert "Fatal Python error: Aborted" in abort["error"]  # its stderr (faulthandler)
+    assert "about to abort" in results["plugins_for_tests:AbortingSolver"].output  # the whole output, for the log
+    assert "SIGSEGV" in rows["plugins_for_tests:SegfaultingSolver"]["error"]
+    assert rows["plugins_for_tests:HangingSolver"]["status"] == "timeout"
+    assert "solver exploded" in rows["plugins_for_tests:CrashingSolver"]["error"]
+    assert rows["logic"]["status"] == rows["plugins_for_tests:NoticeSolver"]["status"] == "ok"
+    expected, _ = run_case(cases[0])
+    assert rows["logic"]["cost"] == pytest.approx(expected["cost"], rel=1e-12)
+    assert results["logic"].trajectory is not None and len(results["logic"].trajectory) == 21
+    assert "pretending to compile the NLP functions to C (about 1 s)" in notices  # notices reach the suite
+    assert not started_for(os.getpid())  # the fork server and every run are gone
+
+
+SPAWNING_PLUGIN = """
+import subprocess, sys, time
+from dataclasses import dataclass
+from pathlib import Path
+
+from plugins_for_tests import _Fault
+from solvers.base import Solver
+
+
+@dataclass(frozen=True)
+class Options:
+    pid_file: str = ""
+
+
+class SpawningSolver(Solver):
+    \"\"\"Starts a process of its own, says its pid, then hangs.\"\"\"
+
+    name = "spawning"
+    Options = Options
+
+    def compile(self, problem):
+        def spawn_and_hang():
+            child = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(600)"])
+            Path(self.options.pid_file).write_text(str(child.pid))
+            while True:
+                time.sleep(1)
+
+        return _Fault(problem, spawn_and_hang)
+"""
+
+
+def _dead(pid: int) -> bool:
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().split(")")[-1].split()[0] == "Z"
+    except OSError:
+        return True
+
+
+@needs_proc
+def test_a_timeout_kills_the_forked_run_and_what_it_started(tmp_path, monkeypatch, spawned):
+    (tmp_path / "spawning_plugin.py").write_text(SPAWNING_PLUGIN)
+    monkeypatch.chdir(tmp_path)  # a module:Class from the working folder, as a user's plugin
+    pid_file = tmp_path / "grandchild.pid"
+    case = Case("nsb_encounter", "spawning_plugin:SpawningSolver", {"pid_file": str(pid_file)}, "open_loop")
+    results, _ = _run([case], timeout_s=4)
+    assert len(spawned) == 1
+    assert results[case.solver].row["status"] == "timeout", results[case.solver].row
+    grandchild = int(pid_file.read_text())
+    deadline = time.monotonic() + 10
+    while not _dead(grandchild) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert _dead(grandchild)  # killed with the run's process group
+    assert not started_for(os.getpid())
+
+
+@needs_proc
+def test_an_interrupted_suite_kills_the_forked_runs_and_the_server(spawned):
+    cases = [Case("nsb_encounter", s, {}, "open_loop") for s in ("logic", "plugins_for_tests:HangingSolver")]
+    results = LocalExecutor(1).run(cases)
+    first = next(results)
+    assert first.case.solver == "logic" and first.row["status"] == "ok"
+    deadline = time.monotonic() + 30
+    while len(spawned) < 2 and time.monotonic() < deadline:  # the next run starts while this one is stored
+        time.sleep(0.05)
+    assert len(spawned) == 2 and not _dead(spawned[1])
+    start = time.monotonic()
+    results.close()  # as on Ctrl-C, or an error while a row is stored
+    assert time.monotonic() - start < 10
+    assert _dead(spawned[1]) and not started_for(os.getpid())
+
+
+@needs_proc
+def test_a_fork_server_that_dies_loses_the_run_in_flight_and_the_rest_run_in_fresh_interpreters(spawned):
+    cases = [
+        Case("nsb_encounter", "plugins_for_tests:HangingSolver", {}, "open_loop"),
+        Case("nsb_encounter", "logic", {}, "open_loop"),
+    ]
+    with ThreadPoolExecutor(1) as pool:
+        results = pool.submit(list, LocalExecutor(1).run(cases, timeout_s=60))
+        deadline = time.monotonic() + 30
+        while not spawned and time.monotonic() < deadline:
+            time.sleep(0.05)
+        server = [pid for pid in started_for(os.getpid()) if pid not in spawned]
+        assert len(server) == 1
+        os.kill(server[0], signal.SIGKILL)  # e.g. chosen by the out-of-memory killer
+        rows = {r.case.solver: r.row for r in results.result(timeout=60)}
+    hanging = rows["plugins_for_tests:HangingSolver"]
+    assert hanging["status"] == "error" and "fork server" in hanging["error"] and "lost" in hanging["error"]
+    assert rows["logic"]["status"] == "ok" and len(spawned) == 1  # run by a fresh interpreter
+    assert not started_for(os.getpid())
+
+
+THREADED_PLUGIN = """
+import threading, time
+
+from plugins_for_tests import SleepySolver
+
+threading.Thread(target=time.sleep, args=(600,), daemon=True).start()  # a thread at import time
+
+
+class ThreadedSolver(SleepySolver):
+    name = "threaded"
+"""
+
+
+def test_where_no_fork_server_can_run_each_run_starts_a_fresh_interpreter(tmp_path, monkeypatch, spawned):
+    (tmp_path / "threaded_plugin.py").write_text(THREADED_PLUGIN)
+    monkeypatch.syspath_prepend(str(tmp_path))  # installed, as far as the server knows: it imports it
+    case = Case("nsb_encounter", "threaded_plugin:ThreadedSolver", {"seconds": 0.0}, "open_loop")
+    results, notices = _run([case])
+    assert results[case.solver].row["status"] == "ok" and not spawned
+    assert len(notices) == 1 and "no fork server" in notices[0] and "threads" in notices[0], notices

@@ -455,12 +455,22 @@ class ResultsStore:
             path.unlink()  # the new run of this case has no trajectory: do not leave the old one
         new = normalise(pd.DataFrame([row]))
         kept = self._rows if self._normalised else normalise(self._rows)
-        if run_id and "run_id" in kept:
+        replaced = bool(run_id) and "run_id" in kept and (kept["run_id"] == run_id).any()
+        if replaced:
             kept = kept[kept["run_id"] != run_id]
         self.missing_trajectories = [r for r in self.missing_trajectories if r != run_id]
         rows = new if kept.empty else pd.concat([kept, new], ignore_index=True)  # two normalised: normalised
         _atomic_write(self.directory / "results.parquet", lambda p: rows.to_parquet(p, index=False))
-        _atomic_write(self.directory / "results.csv", lambda p: rows.to_csv(p, index=False))
+        csv = self.directory / "results.csv"
+        if replaced or kept.empty or list(kept.columns) != list(new.columns) or not csv.is_file():
+            _atomic_write(csv, lambda p: rows.to_csv(p, index=False))
+        else:  # one more line: one write() on an append-only file, whole or not at all for a killed writer
+            line = new.to_csv(index=False, header=False).encode("utf-8")
+            fd = os.open(csv, os.O_WRONLY | os.O_APPEND)
+            try:
+                os.write(fd, line)
+            finally:
+                os.close(fd)
         self._rows, self._normalised = rows, True
 
     def trajectory(self, run_id: str) -> pd.DataFrame:

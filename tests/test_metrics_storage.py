@@ -98,3 +98,27 @@ def test_store_appends_atomically_and_keeps_the_contract(tmp_path):
     again.append({"scenario": "x", "solver": "y", "status": "ok", "run_id": "extra"})
     assert len(load_results(tmp_path)) == 3
     assert pd.read_csv(tmp_path / "results.csv")["solver"].tolist()[-1] == "y"
+
+
+def test_rows_appended_to_the_csv_are_what_a_rewrite_writes(tmp_path):
+    """results.csv grows by one line per run (no rewrite of the whole table); text with commas,
+    quotes and newlines, missing numbers and a replaced run leave it equal to a full rewrite."""
+    from benchmark.storage import csv_state
+
+    rng = np.random.default_rng(3)
+    with ResultsStore(tmp_path) as store:
+        for k in range(30):
+            store.append(
+                {
+                    "scenario": "s", "solver": "y", "status": "ok" if k % 3 else "error", "run_id": f"r{k}",
+                    "cost": float(rng.normal()) if k % 4 else float("nan"), "switches": k,
+                    "error": "" if k % 3 else f'line one, "quoted"\nline {k}',
+                }
+            )  # fmt: skip
+        for _ in range(2):  # 30 appended lines, then after replacing r5 (a rewrite)
+            rows = store.rows
+            assert csv_state(tmp_path, rows) == "same"
+            rows.to_csv(tmp_path / "rewrite.csv", index=False)
+            assert (tmp_path / "results.csv").read_text() == (tmp_path / "rewrite.csv").read_text()
+            store.append({"scenario": "s", "solver": "y", "status": "ok", "run_id": "r5", "cost": 1.5})
+    assert len(rows) == 30 and rows.loc[rows["run_id"] == "r5", "cost"].item() == 1.5

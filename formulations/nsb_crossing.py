@@ -5,7 +5,7 @@ h = 3 with the inter-robot collision task. See :mod:`formulations.nsb_extended`.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import casadi as ca
 import numpy as np
@@ -18,6 +18,7 @@ from .nsb_field import (
     PREDICTORS,
     RULES,
     FieldWorld,
+    ReferenceRun,
     check_bool,
     check_int,
     check_positive,
@@ -25,6 +26,7 @@ from .nsb_field import (
     mode_description,
     mode_name,
     preference_costs,
+    reference_run,
     with_overrides,
 )
 from .nsb_paper import MODE_NAMES as PAPER_MODE_NAMES
@@ -45,6 +47,31 @@ class CrossingParams:
     obstacles: ``moving_per_robot * n`` (at least one), each on a vertical line x in [6, L - 6] m at
     a speed in ``moving_speed_mps`` (up or down), timed to be within the lanes when the robots reach
     its line. All drawn from ``seed``.
+
+    Avoidable by construction (d = safe_distance_m, v = speed_mps, v_O = the largest moving speed,
+    lambda = lambda_obstacle, dt = horizon_s / n_intervals the sample time, tol = avoid_tolerance_m):
+
+    - Reaction distance. With the obstacle task on top the clearance error e = d - ||p - p_O||
+      obeys e' = -lambda e + v_r (eq. 18; v_r the approach speed of the object, which the task does
+      not feed forward). A supervisor sees an object at most one sample late and the task needs
+      one time constant 1 / lambda to take over the approach, both at the closing speed v + v_O:
+      the sensing radius defaults to d + (v + v_O) (dt + 1 / lambda) (1.32 m at the defaults).
+    - Moving obstacles. An object approaching at v_r leaves the steady error v_r / lambda: with
+      ``require_avoidable`` the moving speeds are at most lambda * tol (0.75 m/s at the defaults).
+    - No head-on obstacles. An object on a robot's path is the saddle of mode A (eq. 19): the
+      motion task's component along the circle, about v b / d at lateral offset b, vanishes, the
+      robot stalls on the circle while its reference runs away, and leaves it with a catch-up of
+      many times v (at b = 0 it never leaves). Static obstacles, and moving ones when the
+      references reach their line, are at least ``head_on_offset_m`` from every lane's axis.
+    - Reference check. The layout is simulated without noise under a reference supervisor that
+      sees what the robots see (the closest object within the sensing radius, predicted static)
+      and puts obstacle avoidance on top only when one sample of motion-first would take the
+      robot inside d. Every clearance (to obstacles, and to robots with ``robots_as_obstacles``)
+      must stay above -tol until the references leave the field (field_length_m / speed_mps),
+      at the samples dt (so a layout is drawn for its sample time).
+      Obstacles near a robot that fails are redrawn from the seed's stream until none fails
+      (``require_avoidable``); otherwise the layout is kept and labelled (``CrossingLayout.avoidable``).
+      The check uses the h = 2 robots for the h = 3 crossings too (the same layout).
     """
 
     n_robots: int = 3
@@ -54,11 +81,12 @@ class CrossingParams:
     speed_mps: float = 2.0
     static_per_robot: float = 1.0
     moving_per_robot: float = 0.2
-    moving_speed_mps: tuple[float, float] = (0.8, 2.0)
+    moving_speed_mps: tuple[float, float] = (0.3, 0.75)
     min_obstacle_gap_m: float = 3.0
+    head_on_offset_m: float = 0.2
     safe_distance_m: float = 1.0
     robot_safe_distance_m: float = 1.0
-    sensing_radius_m: float = 1.5
+    sensing_radius_m: float | None = None  # None: d + reaction distance (docstring)
     noise_std_m: float = 0.0
     noise_seed: int | None = None  # None: the layout seed
     robots_as_obstacles: bool = True  # h = 2: the other robots are sensed like obstacles
@@ -78,12 +106,14 @@ class CrossingParams:
     rule: str = "fsm"
     hysteresis_m: float = 0.2
     max_switches: int | None = 2
+    avoid_tolerance_m: float = 0.05
+    require_avoidable: bool = True
 
     def __post_init__(self) -> None:
         check_int("n_robots", self.n_robots, 1)
         check_count("n_robots", self.n_robots, limits.MAX_ROBOTS, "MAX_ROBOTS")
         check_int("seed", self.seed, 0)
-        check_bool(self, ("robots_as_obstacles", "robot_task"))
+        check_bool(self, ("robots_as_obstacles", "robot_task", "require_avoidable"))
         if self.noise_seed is not None:
             check_int("noise_seed", self.noise_seed, 0)
         check_int("n_intervals", self.n_intervals, 1)
@@ -98,14 +128,16 @@ class CrossingParams:
                 "min_obstacle_gap_m",
                 "safe_distance_m",
                 "robot_safe_distance_m",
-                "sensing_radius_m",
                 "lambda_obstacle",
                 "lambda_motion",
                 "lambda_robot",
                 "horizon_s",
                 "t_final_s",
+                "avoid_tolerance_m",
             ),
         )
+        if self.sensing_radius_m is not None:
+            check_positive(self, ("sensing_radius_m",))
         check_positive(
             self,
             (
@@ -116,20 +148,22 @@ class CrossingParams:
                 "slack_weight",
                 "preference_weight",
                 "hysteresis_m",
+                "head_on_offset_m",
             ),
             allow_zero=True,
         )
+        if self.head_on_offset_m >= 0.5 * self.lane_spacing_m:
+            raise ProblemError(
+                f"head_on_offset_m: must be below half the lane spacing ({0.5 * self.lane_spacing_m:g} m), "
+                f"got {self.head_on_offset_m!r}"
+            )
         check_count(
             "obstacles ((static_per_robot + moving_per_robot) * n_robots)",
             (self.static_per_robot + self.moving_per_robot) * self.n_robots,
             limits.MAX_OBSTACLES,
             "MAX_OBSTACLES",
         )
-        speeds = np.asarray(self.moving_speed_mps, dtype=float) if np.ndim(self.moving_speed_mps) == 1 else np.zeros(0)
-        if speeds.shape != (2,) or not np.isfinite(speeds).all() or not 0 < speeds[0] <= speeds[1]:
-            raise ProblemError(
-                f"moving_speed_mps: expected (low, high) with 0 < low <= high, got {self.moving_speed_mps!r}"
-            )
+        self._check_moving_speeds()
         if self.field_length_m < 14.0:
             raise ProblemError(
                 f"field_length_m: must be >= 14 m (obstacles are placed 4-6 m from the edges), "
@@ -144,16 +178,57 @@ class CrossingParams:
         if self.projection not in ("nested", "augmented"):
             raise ProblemError(f"projection: unknown projection {self.projection!r} (known: nested, augmented)")
 
+    def _check_moving_speeds(self) -> None:
+        """(low, high) with 0 < low <= high, stored as a tuple; with ``require_avoidable`` high is
+        at most lambda_obstacle * avoid_tolerance_m."""
+        speeds = np.asarray(self.moving_speed_mps, dtype=float) if np.ndim(self.moving_speed_mps) == 1 else np.zeros(0)
+        if speeds.shape != (2,) or not np.isfinite(speeds).all() or not 0 < speeds[0] <= speeds[1]:
+            raise ProblemError(
+                f"moving_speed_mps: expected (low, high) with 0 < low <= high, got {self.moving_speed_mps!r}"
+            )
+        object.__setattr__(self, "moving_speed_mps", (float(speeds[0]), float(speeds[1])))
+        if self.require_avoidable and speeds[1] > self.dodge_speed_mps * (1 + 1e-9):
+            raise ProblemError(
+                f"moving_speed_mps: an obstacle faster than lambda_obstacle * avoid_tolerance_m = "
+                f"{self.dodge_speed_mps:g} m/s cannot be avoided within the tolerance, got {self.moving_speed_mps!r} "
+                f"(or set require_avoidable=False)"
+            )
+
+    @property
+    def dt_s(self) -> float:
+        """The sample time horizon_s / n_intervals (s)."""
+        return self.horizon_s / self.n_intervals
+
+    @property
+    def dodge_speed_mps(self) -> float:
+        """The fastest moving obstacle whose steady error v / lambda_obstacle is within avoid_tolerance_m."""
+        return self.lambda_obstacle * self.avoid_tolerance_m
+
+    @property
+    def reaction_distance_m(self) -> float:
+        """(speed_mps + fastest moving obstacle) * (dt + 1 / lambda_obstacle): see the class docstring."""
+        return (self.speed_mps + max(self.moving_speed_mps)) * (self.dt_s + 1.0 / self.lambda_obstacle)
+
+    @property
+    def effective_sensing_radius_m(self) -> float:
+        """``sensing_radius_m``, or safe_distance_m + reaction_distance_m where it is None."""
+        if self.sensing_radius_m is not None:
+            return float(self.sensing_radius_m)
+        return self.safe_distance_m + self.reaction_distance_m
+
 
 @dataclass(frozen=True)
 class CrossingLayout:
-    """A generated crossing: starts and references of the robots, and the obstacles (metres, m/s)."""
+    """A generated crossing: starts and references of the robots, and the obstacles (metres, m/s),
+    with what the reference supervisor made of it (see CrossingParams)."""
 
     starts_m: tuple[tuple[float, float], ...]
     reference_starts_m: tuple[tuple[float, float], ...]
     reference_velocity_mps: tuple[float, float]
     static_obstacles: tuple[Obstacle, ...]
     moving_obstacles: tuple[Obstacle, ...]
+    avoidable: bool = True  # the reference supervisor keeps every clearance within avoid_tolerance_m
+    reference_violation_m: float = 0.0  # the reference supervisor's largest violation
 
     @property
     def obstacles(self) -> tuple[Obstacle, ...]:
@@ -166,40 +241,105 @@ class CrossingLayout:
         return start[:, None, :] + t[None, :, None] * np.asarray(self.reference_velocity_mps, float)
 
 
-def generate_crossing(params: CrossingParams) -> CrossingLayout:
-    """The seeded layout of a crossing (obstacle positions and timings from ``params.seed``)."""
-    n, s, length = params.n_robots, params.lane_spacing_m, params.field_length_m
-    rng = np.random.default_rng([params.seed, n])
-    lanes = s * np.arange(n)
-    y_low, y_high = -0.5 * s, lanes[-1] + 0.5 * s
-    starts = tuple((0.0, float(y)) for y in lanes)
-    n_static = max(1, int(round(params.static_per_robot * n)))
-    static: list[np.ndarray] = []
-    attempts = 0
-    while len(static) < n_static:
-        attempts += 1
-        if attempts > 200 * n_static:
-            raise ProblemError(
-                f"static_per_robot: cannot place {n_static} obstacles {params.min_obstacle_gap_m} m "
-                f"apart in the field; lower static_per_robot or min_obstacle_gap_m"
-            )
-        candidate = np.array([rng.uniform(4.0, length - 4.0), rng.uniform(y_low, y_high)])
-        if all(np.linalg.norm(candidate - o) >= params.min_obstacle_gap_m for o in static):
-            static.append(candidate)
-    n_moving = max(1, int(round(params.moving_per_robot * n)))
-    moving = []
-    for _ in range(n_moving):
-        x_line = rng.uniform(6.0, length - 6.0)
-        speed = rng.uniform(*params.moving_speed_mps) * rng.choice([-1.0, 1.0])
-        arrival_s = max(x_line - 1.0, 0.0) / params.speed_mps  # when the reference reaches the line
-        y_meet = rng.uniform(y_low, y_high)
-        moving.append(Obstacle((float(x_line), float(y_meet - speed * arrival_s)), (0.0, float(speed))))
+REPAIR_ROUNDS = 30
+"""Rounds of redrawing the obstacles near robots that the reference supervisor cannot keep safe."""
+
+
+class _ObstacleDraws:
+    """The seeded draws of a crossing's obstacles: static ones at least min_obstacle_gap_m apart,
+    moving ones timed to be within the lanes when the references reach their line, neither within
+    head_on_offset_m of a lane's axis (the moving ones at that time)."""
+
+    def __init__(self, params: CrossingParams, n_static: int):
+        self.params, self.n_static, self.attempts = params, n_static, 0
+        self.rng = np.random.default_rng([params.seed, params.n_robots])
+        self.y_range_m = (-0.5 * params.lane_spacing_m, (params.n_robots - 0.5) * params.lane_spacing_m)
+
+    def lane_y(self) -> float:
+        """A y within the lanes, at least head_on_offset_m from every lane's axis."""
+        spacing, last = self.params.lane_spacing_m, self.params.n_robots - 1
+        while True:
+            y = self.rng.uniform(*self.y_range_m)
+            if abs(y - spacing * np.clip(np.round(y / spacing), 0, last)) >= self.params.head_on_offset_m:
+                return float(y)
+
+    def static(self, others: np.ndarray) -> np.ndarray:
+        """A static obstacle (x, y) at least min_obstacle_gap_m from ``others`` (k x 2)."""
+        prm, length = self.params, self.params.field_length_m
+        while True:
+            self.attempts += 1
+            if self.attempts > 200 * self.n_static:
+                raise ProblemError(
+                    f"static_per_robot: cannot place {self.n_static} obstacles {prm.min_obstacle_gap_m} m "
+                    f"apart in the field; lower static_per_robot or min_obstacle_gap_m"
+                )
+            candidate = np.array([self.rng.uniform(4.0, length - 4.0), self.lane_y()])
+            if not len(others) or np.linalg.norm(others - candidate, axis=1).min() >= prm.min_obstacle_gap_m:
+                return candidate
+
+    def moving(self) -> Obstacle:
+        """A moving obstacle on a vertical line, within the lanes when the references reach the line."""
+        prm = self.params
+        x_line = self.rng.uniform(6.0, prm.field_length_m - 6.0)
+        speed = self.rng.uniform(*prm.moving_speed_mps) * self.rng.choice([-1.0, 1.0])
+        arrival_s = max(x_line - 1.0, 0.0) / prm.speed_mps  # when the reference reaches the line
+        y_meet = self.lane_y()
+        return Obstacle((float(x_line), float(y_meet - speed * arrival_s)), (0.0, float(speed)))
+
+
+def crossing_reference_run(params: CrossingParams, layout: CrossingLayout) -> ReferenceRun:
+    """The layout under the reference supervisor until the references leave the field (CrossingParams)."""
+    return reference_run(
+        layout.obstacles,
+        np.asarray(layout.starts_m),
+        (np.asarray(layout.reference_starts_m), np.asarray(layout.reference_velocity_mps)),
+        (params.lambda_obstacle, params.lambda_motion),
+        (params.safe_distance_m, params.effective_sensing_radius_m),
+        (params.dt_s, params.field_length_m / params.speed_mps),
+        params.robots_as_obstacles,
+    )
+
+
+def _layout(params: CrossingParams, static: np.ndarray, moving: Sequence[Obstacle]) -> CrossingLayout:
+    lanes = params.lane_spacing_m * np.arange(params.n_robots)
     return CrossingLayout(
-        starts_m=starts,
+        starts_m=tuple((0.0, float(y)) for y in lanes),
         reference_starts_m=tuple((1.0, float(y)) for y in lanes),
         reference_velocity_mps=(float(params.speed_mps), 0.0),
         static_obstacles=tuple(Obstacle((float(o[0]), float(o[1]))) for o in static),
         moving_obstacles=tuple(moving),
+    )
+
+
+def generate_crossing(params: CrossingParams) -> CrossingLayout:
+    """The seeded layout of a crossing (obstacle positions and timings from ``params.seed``), checked
+    against the reference supervisor and repaired (or only labelled) as CrossingParams describes."""
+    n_static = max(1, int(round(params.static_per_robot * params.n_robots)))
+    draws = _ObstacleDraws(params, n_static)
+    static = np.zeros((0, 2))
+    for _ in range(n_static):
+        static = np.vstack([static, draws.static(static)])
+    moving = [draws.moving() for _ in range(max(1, int(round(params.moving_per_robot * params.n_robots))))]
+    for _ in range(REPAIR_ROUNDS + 1):
+        layout = _layout(params, static, moving)
+        run = crossing_reference_run(params, layout)
+        failing = np.flatnonzero(run.clearance_m < -params.avoid_tolerance_m)
+        violation_m = max(0.0, -float(run.clearance_m.min()))
+        if not failing.size or not params.require_avoidable:
+            return replace(layout, avoidable=not failing.size, reference_violation_m=violation_m)
+        redraw = np.unique(run.culprits[failing])
+        if not (redraw >= 0).any():
+            break
+        for k in redraw[redraw >= 0]:
+            if k < n_static:
+                static[k] = draws.static(np.delete(static, k, axis=0))
+            else:
+                moving[k - n_static] = draws.moving()
+    raise ProblemError(
+        f"require_avoidable: no layout found that the reference supervisor crosses within "
+        f"{params.avoid_tolerance_m} m of the safe distance (robot {int(failing[0]) + 1} fails by "
+        f"{violation_m:.3g} m); "
+        f"lower static_per_robot or moving_per_robot, widen lane_spacing_m, or set require_avoidable=False"
     )
 
 
@@ -289,7 +429,7 @@ def _crossing_world(prm: CrossingParams, layout: CrossingLayout) -> FieldWorld:
     return FieldWorld(
         layout.obstacles,
         prm.n_robots,
-        prm.sensing_radius_m,
+        prm.effective_sensing_radius_m,
         prm.predictor,
         prm.noise_std_m,
         prm.seed if prm.noise_seed is None else prm.noise_seed,
@@ -349,7 +489,9 @@ def _crossing_metadata(prm: CrossingParams, layout: CrossingLayout, rule: RuleSu
         "params": prm,
         "layout": layout,
         "safe_distance_m": prm.safe_distance_m,
-        "sensing_radius_m": prm.sensing_radius_m,
+        "sensing_radius_m": prm.effective_sensing_radius_m,
+        "avoidable": layout.avoidable,
+        "reference_violation_m": layout.reference_violation_m,
         "references": layout.references,
         "obstacles": [(o.position_m, o.velocity_mps) for o in layout.obstacles],
         "supervisor": rule,

@@ -9,9 +9,14 @@ structure (:mod:`formulations.nsb_paper`: per-robot parameters, soft safe distan
   senses the closest object within its sensing radius: an obstacle or, by default, another robot
   (``robots_as_obstacles``), whose measured position enters as a parameter. No task couples the
   robots' states, so the problem splits into one problem per robot (Remark 2; separability() is
-  ""). ``robot_task=True`` (``nsb_crossing_h3_<n>``; 3 and 10 registered) instead adds the
-  inter-robot collision-avoidance task on the neighbour's *state* (h = 3, M = 6 per robot): the
-  robots are coupled and solved centralized.
+  ""). Every layout is avoidable: the sensing radius covers the obstacle task's reaction
+  distance, moving obstacles are no faster than the task can follow, and a reference supervisor
+  that sees what the robots see crosses it within ``avoid_tolerance_m`` of the safe distance
+  (obstacles it fails near are redrawn; ``problem.metadata["avoidable"]``, see
+  :class:`~formulations.nsb_crossing.CrossingParams`). ``robot_task=True``
+  (``nsb_crossing_h3_<n>``; 3 and 10 registered) instead adds the inter-robot collision-avoidance
+  task on the neighbour's *state* (h = 3, M = 6 per robot): the robots are coupled and solved
+  centralized.
 - ``nsb_formation``: four robots in a rigid square formation whose centroid follows a reference
   past static and moving obstacles, with three team tasks (obstacle avoidance, rigid formation,
   centroid; h = 3, M = 6 composite tasks, Antonelli et al. 2009). The formation and centroid tasks

@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import fields, replace
+from dataclasses import dataclass, fields, replace
 
 import casadi as ca
 import numpy as np
@@ -248,3 +248,92 @@ def preference_costs(names: Sequence[str], preference: Sequence[str], weight: fl
 def clearances_outputs(distances: list[ca.SX], seen: list[ca.SX]) -> ca.SX:
     """The ``distance`` output: the distance where something is sensed, +inf where not."""
     return ca.vertcat(*[ca.if_else(s > 0.5, d, ca.inf) for d, s in zip(distances, seen)])
+
+
+# ----------------------------------------------------------------------------- reference supervisor
+
+REFERENCE_MAX_SAMPLES = 5_000
+"""Samples of a reference run at most: a finer sample time is checked at duration / this."""
+
+
+@dataclass(frozen=True)
+class ReferenceRun:
+    """A noise-free closed loop of h = 2 robots under the reference supervisor (:func:`reference_run`).
+
+    Per robot: ``clearance_m``, the smallest distance to any object minus the safe distance over the
+    samples (negative: a violation), and ``culprits``, the obstacles involved there: the nearest
+    object if it is an obstacle, the obstacle the robot sensed last and, if the nearest object is a
+    robot, the obstacle that robot sensed last (-1 for none; obstacles numbered as given).
+    """
+
+    clearance_m: np.ndarray
+    culprits: np.ndarray
+
+
+def _candidates(y_ranges: np.ndarray, obstacle_ranges: np.ndarray, band_m: float, robots: bool) -> np.ndarray:
+    """Per robot the objects (obstacles, then robots) that can come within ``band_m`` of its
+    reference's y range, padded with the index of a far-away dummy object (n_obstacles + n_robots)."""
+    n, m = len(y_ranges), len(obstacle_ranges)
+    low, high = y_ranges[:, :1] - band_m, y_ranges[:, 1:] + band_m
+    near = (obstacle_ranges[None, :, 1] >= low) & (obstacle_ranges[None, :, 0] <= high)
+    neighbours = (y_ranges[None, :, 1] >= low) & (y_ranges[None, :, 0] <= high) & robots
+    np.fill_diagonal(neighbours, False)
+    rows = [np.r_[np.flatnonzero(near[i]), m + np.flatnonzero(neighbours[i])] for i in range(n)]
+    width = max(1, max(len(r) for r in rows))
+    return np.array([np.r_[r, np.full(width - len(r), m + n)] for r in rows], dtype=int)
+
+
+def reference_run(
+    obstacles: Sequence[Obstacle],
+    starts_m: np.ndarray,
+    references: tuple[np.ndarray, np.ndarray],
+    gains: tuple[float, float],
+    distances_m: tuple[float, float],
+    times_s: tuple[float, float],
+    robots_as_obstacles: bool = True,
+) -> ReferenceRun:
+    """Robots with the paper's two tasks (gains: lambda_obstacle, lambda_motion) following straight
+    references p_d = start + v t (``references``: starts, v), each sensing the closest object within
+    the sensing radius (``distances_m``: safe distance, sensing radius; obstacles and, with
+    ``robots_as_obstacles``, the other robots) and predicting it static; sampled every dt with the
+    command held (explicit Euler, as the plant) for the duration (``times_s``: dt, duration). The
+    reference supervisor puts obstacle avoidance on top (mode A, eq. 19) only when one sample of
+    motion first (mode B) would take the robot inside the safe distance. Objects farther than
+    3 (radius + safe distance) from a robot's reference line are left out; a robot that strays
+    that far counts as a violation of the whole safe distance.
+    """
+    (lambda_obstacle, lambda_motion), (d, radius), (dt_s, duration_s) = gains, distances_m, times_s
+    dt_s = max(dt_s, duration_s / REFERENCE_MAX_SAMPLES)
+    x = np.array(starts_m, float).reshape(-1, 2)
+    ref0, vref = np.array(references[0], float).reshape(-1, 2), np.asarray(references[1], float)
+    n, m = len(x), len(obstacles)
+    p0 = np.array([o.position_m for o in obstacles], float).reshape(-1, 2)
+    v0 = np.array([o.velocity_mps for o in obstacles], float).reshape(-1, 2)
+    band = 3.0 * (radius + d)
+    y_ref = np.sort(np.c_[ref0[:, 1], ref0[:, 1] + vref[1] * duration_s], axis=1)
+    y_obstacles = np.sort(np.c_[p0[:, 1], p0[:, 1] + v0[:, 1] * duration_s], axis=1)
+    candidates = _candidates(y_ref, y_obstacles, band, robots_as_obstacles)
+    rows, far = np.arange(n), np.full((1, 2), 1e9)
+    worst, culprits, last = np.full(n, np.inf), np.full((n, 3), -1), np.full(n, -1)
+    for k in range(int(np.ceil(duration_s / dt_s - 1e-9)) + 1):
+        t = k * dt_s
+        objects = np.vstack([p0 + t * v0, x, far])
+        dist_all = np.linalg.norm(x[:, None, :] - objects[candidates], axis=2)
+        j = np.argmin(dist_all, axis=1)
+        dist, obj = dist_all[rows, j], candidates[rows, j]
+        reference = ref0 + t * vref
+        clearance = np.where(np.abs(x[:, 1] - reference[:, 1]) > band - radius, -d, dist - d)
+        better = clearance < worst
+        other = np.where((obj >= m) & (obj < m + n), last[np.clip(obj - m, 0, n - 1)], -1)
+        worst[better] = clearance[better]
+        culprits[better] = np.c_[np.where(obj < m, obj, -1), last, other][better]
+        seen = dist <= radius
+        last = np.where(seen & (obj < m), obj, last)
+        v_motion = vref + lambda_motion * (reference - x)
+        r = x - objects[obj]
+        unit = r / np.maximum(dist, 1e-9)[:, None]
+        inside_next = np.linalg.norm(r + dt_s * v_motion, axis=1) < d
+        v_obstacle = unit * (lambda_obstacle * (d - dist))[:, None]
+        v_a = v_obstacle + v_motion - unit * np.sum(unit * v_motion, axis=1)[:, None]
+        x = x + dt_s * np.where((seen & inside_next)[:, None], v_a, v_motion)
+    return ReferenceRun(worst, culprits)

@@ -27,7 +27,9 @@ from formulations.nsb import (
     distance,
     formation_task,
 )
+from formulations.nsb_crossing import crossing_reference_run
 from formulations.nsb_extended import CrossingParams, FieldWorld, generate_crossing
+from formulations.nsb_field import reference_run
 from formulations.nsb_paper import Obstacle
 from formulations.nsb_supervisor import SAFE, FiniteStateSupervisor, Threat, threat_function
 from formulations.problem import ProblemError
@@ -285,6 +287,12 @@ def test_generator_is_seeded():
     assert a.obstacles != c.obstacles
 
 
+def lane_offsets_m(y_m: np.ndarray, prm: CrossingParams) -> np.ndarray:
+    """Distance of each y to the nearest lane's axis."""
+    lanes = prm.lane_spacing_m * np.arange(prm.n_robots)
+    return np.abs(np.asarray(y_m, float)[:, None] - lanes[None, :]).min(axis=1)
+
+
 @settings(max_examples=25, deadline=None)
 @given(n=st.integers(1, 30), seed=st.integers(0, 10_000))
 def test_generated_layouts_respect_their_rules(n, seed):
@@ -298,11 +306,79 @@ def test_generated_layouts_respect_their_rules(n, seed):
     y_low, y_high = -0.5 * prm.lane_spacing_m, (n - 0.5) * prm.lane_spacing_m
     assert ((static[:, 0] >= 4) & (static[:, 0] <= prm.field_length_m - 4)).all()
     assert ((static[:, 1] >= y_low) & (static[:, 1] <= y_high)).all()
+    assert (lane_offsets_m(static[:, 1], prm) >= prm.head_on_offset_m).all()
     for obstacle in layout.moving_obstacles:
         assert obstacle.velocity_mps[0] == 0.0
         assert prm.moving_speed_mps[0] <= abs(obstacle.velocity_mps[1]) <= prm.moving_speed_mps[1]
+        assert abs(obstacle.velocity_mps[1]) <= prm.dodge_speed_mps
         arrival_s = (obstacle.position_m[0] - 1.0) / prm.speed_mps  # reference reaches its line
         assert y_low <= obstacle.at(arrival_s)[1] <= y_high
+        assert lane_offsets_m([obstacle.at(arrival_s)[1]], prm)[0] >= prm.head_on_offset_m - 1e-9
+    run = crossing_reference_run(prm, layout)  # the layout passes its own check
+    assert layout.avoidable and run.clearance_m.min() >= -prm.avoid_tolerance_m
+    assert layout.reference_violation_m == pytest.approx(max(0.0, -run.clearance_m.min()))
+
+
+def test_sensing_radius_covers_the_reaction_distance():
+    prm = CrossingParams()
+    dt_s = prm.horizon_s / prm.n_intervals
+    reaction_m = (prm.speed_mps + prm.moving_speed_mps[1]) * (dt_s + 1.0 / prm.lambda_obstacle)
+    assert prm.reaction_distance_m == pytest.approx(reaction_m) == pytest.approx(2.75 * (0.05 + 1.0 / 15.0))
+    assert prm.effective_sensing_radius_m == pytest.approx(prm.safe_distance_m + reaction_m)
+    assert CrossingParams(speed_mps=3.0).effective_sensing_radius_m > prm.effective_sensing_radius_m
+    assert CrossingParams(lambda_obstacle=30.0).effective_sensing_radius_m < prm.effective_sensing_radius_m
+    assert CrossingParams(sensing_radius_m=1.5).effective_sensing_radius_m == 1.5  # given: kept
+    problem = formulations.build("nsb_crossing_3", speed_mps=3.0)  # derived from the overrides
+    expected = 1.0 + (3.0 + 0.75) * (0.05 + 1.0 / 15.0)
+    assert problem.environment.sensing_radius_m == pytest.approx(expected)
+    assert problem.metadata["sensing_radius_m"] == pytest.approx(expected)
+    with pytest.raises(ProblemError, match="^sensing_radius_m"):
+        CrossingParams(sensing_radius_m=0.0)
+
+
+def test_moving_obstacles_are_no_faster_than_the_obstacle_task_follows():
+    prm = CrossingParams()
+    assert prm.dodge_speed_mps == pytest.approx(prm.lambda_obstacle * prm.avoid_tolerance_m) == pytest.approx(0.75)
+    with pytest.raises(ProblemError, match="^moving_speed_mps: an obstacle faster than .* 0.75 m/s"):
+        CrossingParams(moving_speed_mps=(0.8, 2.0))
+    fast = CrossingParams(moving_speed_mps=[0.8, 2.0], require_avoidable=False)  # allowed, only labelled
+    assert fast.moving_speed_mps == (0.8, 2.0)  # stored as a tuple: the parameters stay hashable
+    with pytest.raises(ProblemError, match="^head_on_offset_m"):
+        CrossingParams(head_on_offset_m=1.0)  # half the lane spacing: no room left in the lanes
+
+
+def test_the_reference_supervisor_finds_the_unavoidable_layouts_of_the_unchecked_generator():
+    """The earlier generator (moving obstacles at 0.8-2 m/s, 1.5 m sensing, obstacles anywhere, no
+    check) drew nsb_crossing_30 (seed 0) on which every supervisor ended 0.64 m inside the safe
+    distance (robot 17 pushed by a 1.8 m/s obstacle into its neighbour's lane, then back into the
+    obstacle when the neighbour became the closest object): the reference run finds the same 0.64 m.
+    """
+    unchecked = {"moving_speed_mps": (0.8, 2.0), "sensing_radius_m": 1.5, "head_on_offset_m": 0.0}
+    old = nsb_extended.build_crossing(30, require_avoidable=False, **unchecked)
+    assert old.metadata["avoidable"] is False
+    assert old.metadata["reference_violation_m"] == pytest.approx(0.641, abs=1e-3)
+    run = crossing_reference_run(old.metadata["params"], old.metadata["layout"])
+    assert int(np.argmin(run.clearance_m)) == 16  # robot 17
+    new = formulations.build("nsb_crossing_30")
+    assert new.metadata["avoidable"] is True and new.metadata["reference_violation_m"] <= 0.05
+
+
+def test_reference_run_on_hand_made_crossings():
+    def one_robot(sensing_radius_m: float):
+        """One robot from the origin along y = 0 at 2 m/s past an obstacle 0.3 m off its path."""
+        start, reference = np.array([[0.0, 0.0]]), (np.array([[1.0, 0.0]]), np.array([2.0, 0.0]))
+        return reference_run(
+            [Obstacle((8.0, 0.3))], start, reference, (15.0, 13.0), (1.0, sensing_radius_m), (0.05, 12.0)
+        )
+
+    went_round = one_robot(1.32)
+    assert -0.05 <= went_round.clearance_m[0] <= 0.05 and went_round.culprits[0, 0] == 0
+    assert one_robot(0.5).clearance_m[0] < -0.5  # a sensing radius inside the safe distance sees too late
+    crowded = {"lane_spacing_m": 0.8, "head_on_offset_m": 0.1, "min_obstacle_gap_m": 1.0}  # robots 0.8 m apart
+    with pytest.raises(ProblemError, match="^require_avoidable: no layout found"):
+        nsb_extended.build_crossing(2, **crowded)
+    labelled = nsb_extended.build_crossing(2, require_avoidable=False, **crowded)
+    assert labelled.metadata["avoidable"] is False and labelled.metadata["reference_violation_m"] >= 0.2
 
 
 def make_world(noise_std_m: float, noise_seed: int = 0, **kwargs) -> FieldWorld:
@@ -477,14 +553,15 @@ def run(problem, solver: str, t_final_s: float) -> dict:
     return row
 
 
-@pytest.mark.parametrize("solver", ["sur", "logic"])
-def test_crossing_closed_loop_smoke(solver):
-    # robot 1 of nsb_crossing_3 (seed 0) meets the obstacle at (5.0, 0.0) m at t = 1.5 s
+@pytest.mark.parametrize("solver, violation_m", [("sur", 0.05), ("logic", 0.1)])
+def test_crossing_closed_loop_smoke(solver, violation_m):
+    # robot 1 of nsb_crossing_3 (seed 0) meets the obstacle at (9.1, 0.8) m at t = 3.7 s; the
+    # logic rule acts only inside the safe distance (one sample late: below (2 + 0.75) m/s * 0.05 s)
     problem = formulations.build("nsb_crossing_3")
-    row = run(problem, solver, t_final_s=3.0)
-    assert row["status"] == {"ok"} and row["n_steps"] == 60
+    row = run(problem, solver, t_final_s=5.0)
+    assert row["status"] == {"ok"} and row["n_steps"] == 100
     assert row["switches"] >= 1  # robot 1 switches to A at its obstacle
-    assert row["min_distance"] > 0.9 and row["max_violation"] < 0.1
+    assert row["min_distance"] > 0.9 and row["max_violation"] < violation_m
 
 
 def test_formation_closed_loop_smoke():

@@ -69,3 +69,18 @@ def test_worker_count_auto_is_one_for_small_problems_and_capped_by_the_environme
     for bad in (0, -1, "two", True):
         with pytest.raises(ValueError, match="workers"):
             solvers.get("sur")(workers=bad)
+
+
+def test_closing_one_pool_does_not_wait_on_workers_forked_for_another():
+    """A pool forked after another must not keep the first one's pipe open: closing the first
+    ends its workers at once (a later pool's workers close the pipes they inherit)."""
+    problem = fleet()
+    first = solvers.get("sur")(workers=2).compile(problem).mpc.pool
+    second = solvers.get("sur")(workers=2).compile(problem).mpc.pool
+    (pid,) = first._pids
+    first.close()
+    with pytest.raises(ChildProcessError):
+        os.waitpid(pid, os.WNOHANG)
+    compiled_again = second.solve(np.asarray(problem.x0, float), 0.0, problem.p_default)
+    assert len(compiled_again) == 3
+    second.close()

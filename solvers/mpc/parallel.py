@@ -16,7 +16,10 @@ dies turns into a :class:`~solvers.base.SolverError` of the sample, never a hang
 
 from __future__ import annotations
 
+import contextlib
 import os
+import signal
+import time
 import weakref
 from collections.abc import Sequence
 from multiprocessing import Pipe
@@ -69,15 +72,29 @@ def _serve(conn: Connection, parts: Sequence[Any], subs: Sequence[SubProblem], m
             conn.send(("error", f"{type(exc).__name__}: {exc}"))
 
 
+STOP_WAIT_S = 2.0
+"""How long a closed pool waits for its workers to exit before it kills them."""
+
+_OPEN: weakref.WeakSet = weakref.WeakSet()
+"""This process's ends of every pool's pipes: a worker closes the ones it inherits, so that no
+other process keeps a pipe open (a pool's workers read end-of-file when it closes)."""
+
+
 def _stop(conns: list[Connection], pids: list[int]) -> None:
-    """Close the pipes (the workers read end-of-file and exit) and reap the workers."""
+    """Tell the workers to stop, close the pipes, and reap the workers (killed if they do not exit)."""
     for conn in conns:
+        with contextlib.suppress(OSError, ValueError):
+            conn.send(("stop",))
         conn.close()
+    deadline = time.monotonic() + STOP_WAIT_S
     for pid in pids:
-        try:
-            os.waitpid(pid, 0)
-        except ChildProcessError:
-            pass
+        with contextlib.suppress(ChildProcessError):
+            while os.waitpid(pid, os.WNOHANG) == (0, 0):
+                if time.monotonic() > deadline:
+                    os.kill(pid, signal.SIGKILL)
+                    os.waitpid(pid, 0)
+                    break
+                time.sleep(0.005)
 
 
 class PartPool:
@@ -102,12 +119,13 @@ class PartPool:
         if pid == 0:  # the worker: keep only its own end of its own pipe
             try:
                 parent_end.close()
-                for conn in self._conns:
+                for conn in list(_OPEN):
                     conn.close()
                 _serve(child_end, self.parts, self.subs, self.mine[w])
             finally:
                 os._exit(0)
         child_end.close()
+        _OPEN.add(parent_end)
         self._conns.append(parent_end)
         self._pids.append(pid)
 

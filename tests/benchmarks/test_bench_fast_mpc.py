@@ -31,6 +31,7 @@ BASELINE = "sur[preset=paper]"
 CONFIGS = {
     "baseline": BASELINE,
     "fast": "sur",  # the default: per robot, fatrop, shifted warm start, compiled C
+    "fast_two_cores": "sur[workers=2]",  # the same, the robots' NLPs in two processes
     "fast_interpreted": "sur[jit=off]",  # the same, NLP functions interpreted by CasADi
     "centralized_fatrop": "sur[decompose=false]",
     "ipopt_per_robot": "sur[nlp=ipopt]",

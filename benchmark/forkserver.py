@@ -88,8 +88,8 @@ def _preload(modules: Sequence[str], problems: Sequence[tuple[str, dict]]) -> No
 def _build(name: str, options: dict) -> None:
     """Build a built-in scenario that is not seeded (its problem depends on its options only, not
     on a run's seed) into :data:`benchmark.worker.PROBLEMS`; a forked run starts from its copy.
-    Plugins' scenarios are left to their runs (their code runs only in a run's process), and so is
-    a build that fails (its runs report it)."""
+    Plugins' scenarios are built by their runs (the server imports their modules, but calls no
+    builder of theirs), and so is a build that fails (its runs report it)."""
     import formulations
     from formulations.registry import BUILTIN_SOURCE
     from formulations.spec import options_json

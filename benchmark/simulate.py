@@ -20,7 +20,7 @@ import numpy as np
 import pandas as pd
 
 from formulations.errors import MiocpBenchError
-from formulations.integrators import step_function
+from formulations.integrators import NumericCall, step_function
 from formulations.problem import Problem, ProblemError
 from solvers.base import STATUSES, Compiled, Solution
 
@@ -188,8 +188,8 @@ class _Recorder:
     def advance(self, plant, x, w, u, p, t_s: float, dt_s: float) -> np.ndarray:
         """Integrate the plant over one interval; keep the stage-cost integral of the interval."""
         x_next, q = plant(x, w, u, p, t_s, dt_s)
-        self.stage_cost.append(float(q))
-        return np.asarray(x_next, float).reshape(-1)
+        self.stage_cost.append(float(q[0]))
+        return x_next
 
     def solve(
         self, compiled: Compiled, x: np.ndarray, t_s: float, p: np.ndarray, fallback: np.ndarray | None
@@ -276,7 +276,7 @@ def closed_loop(
     if not (np.isfinite(t_final_s) and t_final_s >= problem.dt_s):
         raise ProblemError(f"t_final_s: must be at least one sample ({problem.dt_s} s), got {t_final_s!r}")
     n_steps = int(round(t_final_s / problem.dt_s))
-    plant = step_function(problem, problem.plant_integrator, problem.plant_substeps)
+    plant = NumericCall(step_function(problem, problem.plant_integrator, problem.plant_substeps))
     measure, truth = _environment(problem)
     memory: dict = {}
     compiled.reset()
@@ -316,7 +316,7 @@ def open_loop(
     The OCP is evaluated as posed: the parameters measured at t0_s hold over the horizon, for
     the plant and for the metrics, so that ``cost`` and the solver's ``relaxed_cost`` compare.
     """
-    plant = step_function(problem, problem.plant_integrator, problem.plant_substeps)
+    plant = NumericCall(step_function(problem, problem.plant_integrator, problem.plant_substeps))
     measure, _ = _environment(problem)
     compiled.reset()
     rec = _Recorder(problem)

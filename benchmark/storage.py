@@ -387,6 +387,37 @@ def check_folder(directory: str | os.PathLike) -> pd.DataFrame:
     return found.rows
 
 
+def _csv_header(path: Path) -> list[str] | None:
+    """The column names in the first line of a CSV file (None if there is none)."""
+    import csv
+
+    try:
+        with open(path, newline="", encoding="utf-8") as f:
+            return next(csv.reader(f), None)
+    except OSError:
+        return None
+
+
+def _append_csv_line(path: Path, row: pd.DataFrame) -> bool:
+    """Append one normalised row to results.csv as one write() on an append-only file (whole or
+    not at all for a killed writer), if the file's header has the row's columns; False (nothing
+    appended) when it has not, or when the write came out short (its file is then cut back)."""
+    if _csv_header(path) != list(row.columns):
+        return False
+    line = row.to_csv(index=False, header=False).encode("utf-8")
+    fd = os.open(path, os.O_WRONLY | os.O_APPEND)
+    try:
+        size = os.fstat(fd).st_size
+        if os.write(fd, line) == len(line):
+            return True
+        os.ftruncate(fd, size)
+        return False
+    except OSError:
+        return False
+    finally:
+        os.close(fd)
+
+
 class ResultsStore:
     """A results folder that rows are appended to, one finished run at a time, by one writer.
 
@@ -462,15 +493,8 @@ class ResultsStore:
         rows = new if kept.empty else pd.concat([kept, new], ignore_index=True)  # two normalised: normalised
         _atomic_write(self.directory / "results.parquet", lambda p: rows.to_parquet(p, index=False))
         csv = self.directory / "results.csv"
-        if replaced or kept.empty or list(kept.columns) != list(new.columns) or not csv.is_file():
+        if replaced or kept.empty or not _append_csv_line(csv, new):
             _atomic_write(csv, lambda p: rows.to_csv(p, index=False))
-        else:  # one more line: one write() on an append-only file, whole or not at all for a killed writer
-            line = new.to_csv(index=False, header=False).encode("utf-8")
-            fd = os.open(csv, os.O_WRONLY | os.O_APPEND)
-            try:
-                os.write(fd, line)
-            finally:
-                os.close(fd)
         self._rows, self._normalised = rows, True
 
     def trajectory(self, run_id: str) -> pd.DataFrame:

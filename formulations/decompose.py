@@ -100,7 +100,7 @@ class _Owners:
 
     def of(self, expr: ca.SX) -> set[int]:
         """Agents whose variables a (scalar or column) expression depends on."""
-        return {a for a in (self._owner.get(s.element_hash()) for s in ca.symvar(ca.SX(expr))) if a is not None}
+        return {a for s in ca.symvar(ca.SX(expr)) for a in self._owner.get(s.element_hash(), ())}
 
 
 def _split_rows(label: str, expr: ca.SX, own: _Owners) -> list[list[int]]:

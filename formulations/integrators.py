@@ -51,3 +51,33 @@ def step_function(problem: Problem, method: str = "euler", substeps: int = 1) ->
     return ca.Function(
         f"phi_{method}{substeps}", [x, w, u, p, t, h], [xk, q], ["x", "w", "u", "p", "t", "h"], ["xf", "qf"]
     )
+
+
+class NumericCall:
+    """A CasADi Function evaluated on NumPy arrays through its FunctionBuffer: inputs copied into
+    arrays it reads in place, outputs into arrays it owns, no DM conversion (a plant step of a
+    closed loop costs microseconds instead of ~50 us). The same numbers as ``f(*args)``; one
+    caller at a time."""
+
+    def __init__(self, function: ca.Function):
+        import numpy as np
+
+        self.function = function
+        self._buffer, self._trigger = function.buffer()
+        self._inputs = [np.zeros(function.nnz_in(i)) for i in range(function.n_in())]
+        self._outputs = [np.zeros(function.nnz_out(i)) for i in range(function.n_out())]
+        for i, array in enumerate(self._inputs):
+            self._buffer.set_arg(i, memoryview(array))
+        for i, array in enumerate(self._outputs):
+            self._buffer.set_res(i, memoryview(array))
+
+    def __call__(self, *args):
+        """The outputs (flat arrays, copies) for dense inputs ``args`` (arrays or numbers)."""
+        import numpy as np
+
+        for array, value in zip(self._inputs, args):
+            array[:] = np.ravel(value)
+        self._trigger()
+        if self._buffer.ret() != 0:
+            raise RuntimeError(f"{self.function.name()}: evaluation failed (return code {self._buffer.ret()})")
+        return [out.copy() for out in self._outputs]

@@ -35,6 +35,7 @@ Interpretations (the paper leaves these open, or its text was damaged by extract
 
 from __future__ import annotations
 
+import weakref
 from collections.abc import Sequence
 from dataclasses import dataclass, fields, replace
 from typing import Any
@@ -42,6 +43,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
+from .integrators import NumericCall
 from .nsb import composite_tasks, distance, motion_task, obstacle_task
 from .problem import Agent, ModeGroup, PathConstraint, Problem, ProblemError
 from .registry import builder, keyword_options
@@ -211,6 +213,11 @@ class NsbWorld:
         return self._sense(t_s, np.asarray(x, float), np.inf, None)
 
 
+_SOFT_CALLS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+"""Each problem's soft constraints as a :class:`~formulations.integrators.NumericCall` (the rule
+runs once per sample)."""
+
+
 def logic_rule(problem: Problem, x: np.ndarray, p: np.ndarray, t_s: float) -> np.ndarray:
     """The paper's rule: mode A if the closest sensed obstacle is nearer than d, else B.
 
@@ -218,7 +225,10 @@ def logic_rule(problem: Problem, x: np.ndarray, p: np.ndarray, t_s: float) -> np
     g_i < 0 exactly when a sensed obstacle is nearer than d.
     """
     assert problem.u_init is not None  # an array once the Problem is built
-    g = np.asarray(problem.soft_constraint_function(x, problem.u_init, p, t_s)).reshape(-1)
+    call = _SOFT_CALLS.get(problem)
+    if call is None:
+        call = _SOFT_CALLS[problem] = NumericCall(problem.soft_constraint_function)
+    g = call(x, problem.u_init, p, t_s)[0]
     a, b = problem.mode_index("A"), problem.mode_index("B")
     return np.where(g < 0.0, a, b)
 

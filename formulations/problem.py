@@ -563,7 +563,8 @@ class Problem:
 
         def depends(expr: ca.SX) -> set:
             """The owners (agent index, or None for no agent) of the variables ``expr`` depends on."""
-            return {owner.get(h) for h in (s.element_hash() for s in ca.symvar(expr)) if h in variables}
+            hashes = [s.element_hash() for s in ca.symvar(expr)]
+            return {a for h in hashes if h in variables for a in owner.get(h, {None})}
 
         for a, agent in enumerate(self.agents):
             if depends(self.xdot_expr[list(agent.states)]) - {a}:
@@ -581,13 +582,14 @@ class Problem:
                     )
         return ""
 
-    def symbol_owners(self) -> dict[int, int]:
-        """The agent (index) owning each state, mode, control and parameter, by ``element_hash``."""
-        owner: dict[int, int] = {}
+    def symbol_owners(self) -> dict[int, set[int]]:
+        """The agents (indices) owning each state, mode, control and parameter, by ``element_hash``."""
+        owner: dict[int, set[int]] = {}
         for a, agent in enumerate(self.agents):
             modes = ca.vertsplit(self.w[self.group_slices[agent.mode_group]])
             mine = [*(self.x[i] for i in agent.states), *modes, *(self.u[i] for i in agent.controls)]
-            owner.update({s.element_hash(): a for s in [*mine, *(self.p[i] for i in agent.parameters)]})
+            for s in [*mine, *(self.p[i] for i in agent.parameters)]:
+                owner.setdefault(s.element_hash(), set()).add(a)
         return owner
 
     def with_changes(self, **changes) -> Problem:

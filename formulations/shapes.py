@@ -51,12 +51,15 @@ def _function(problem: Problem) -> ca.Function:
 
 
 def _numbers_key(problem: Problem) -> str:
-    """What else enters the NLP: grid, integrators, constraint kinds and slack weights, bounds, groups."""
+    """What else enters the NLP or its solves: grid, integrators, constraint kinds and slack weights,
+    bounds, initial controls (the cold start), mode groups."""
 
     def constraints(cs: Sequence[PathConstraint]) -> list:
         return [(c.name, c.soft, np.asarray(c.slack_weight, float).tolist(), c.mode) for c in cs]
 
-    numbers = [np.asarray(getattr(problem, name), float).tolist() for name in ("x_lb", "x_ub", "u_lb", "u_ub")]
+    numbers = [
+        np.asarray(getattr(problem, name), float).tolist() for name in ("x_lb", "x_ub", "u_lb", "u_ub", "u_init")
+    ]
     return repr(
         (
             problem.n_intervals,
@@ -169,7 +172,7 @@ def share_shapes(subs: Sequence[SubProblem]) -> list[SubProblem]:
     within a shape, the numbers in which the agents differ lifted into parameters (``constants``).
 
     Agents whose expressions are not the same sequence of operations keep their numbers and get
-    a shape of their own (e.g. a robot whose lane is at y = 0, where ``0 + t`` was simplified away).
+    a shape of their own (e.g. a robot whose lane is at y = 0, where ``0 - y`` was simplified away).
     """
     functions = [_function(s.problem) for s in subs]
     try:

@@ -122,3 +122,16 @@ def test_rows_appended_to_the_csv_are_what_a_rewrite_writes(tmp_path):
             assert (tmp_path / "results.csv").read_text() == (tmp_path / "rewrite.csv").read_text()
             store.append({"scenario": "s", "solver": "y", "status": "ok", "run_id": "r5", "cost": 1.5})
     assert len(rows) == 30 and rows.loc[rows["run_id"] == "r5", "cost"].item() == 1.5
+
+
+def test_a_csv_written_without_a_later_column_is_rewritten_not_appended_to(tmp_path):
+    """A folder whose results.csv lacks a column added in a later version (its header says so):
+    the next run rewrites the file with every column instead of appending a longer line."""
+    with ResultsStore(tmp_path) as store:
+        store.append({"scenario": "s", "solver": "y", "status": "ok", "run_id": "r0"})
+    rows = pd.read_csv(tmp_path / "results.csv")
+    rows.drop(columns=["mode_violations"]).to_csv(tmp_path / "results.csv", index=False)
+    with ResultsStore(tmp_path) as store:
+        store.append({"scenario": "s", "solver": "y", "status": "ok", "run_id": "r1"})
+    again = pd.read_csv(tmp_path / "results.csv")
+    assert list(again["run_id"]) == ["r0", "r1"] and "mode_violations" in again.columns

@@ -49,8 +49,9 @@ def test_a_dead_worker_is_an_error_not_a_hang_and_close_reaps_the_workers():
     pool = compiled.mpc.pool
     (pid,) = pool._pids
     os.kill(pid, signal.SIGKILL)
-    with pytest.raises(SolverError, match="died"):
-        compiled.solve(problem.x0, 0.0, problem.p_default)
+    for _ in range(3):  # the sample that finds it dead, and every later one: an error, never a hang
+        with pytest.raises(SolverError, match="died"):
+            compiled.solve(problem.x0, 0.0, problem.p_default)
     pool.close()
     with pytest.raises(ChildProcessError):
         os.waitpid(pid, os.WNOHANG)  # reaped: no zombie left
@@ -84,3 +85,23 @@ def test_closing_one_pool_does_not_wait_on_workers_forked_for_another():
     compiled_again = second.solve(np.asarray(problem.x0, float), 0.0, problem.p_default)
     assert len(compiled_again) == 3
     second.close()
+
+
+def test_a_pool_is_not_pickled_and_not_used_from_a_forked_process():
+    import pickle
+
+    problem = fleet()
+    pool = solvers.get("sur")(workers=2).compile(problem).mpc.pool
+    with pytest.raises(TypeError, match="cannot be pickled"):
+        pickle.dumps(pool)
+    pid = os.fork()
+    if pid == 0:  # a copy of the pool in a child process refuses to solve
+        try:
+            pool.solve(np.asarray(problem.x0, float), 0.0, problem.p_default)
+            os._exit(1)
+        except SolverError:
+            os._exit(0)
+    _, status = os.waitpid(pid, 0)
+    assert os.waitstatus_to_exitcode(status) == 0
+    assert len(pool.solve(np.asarray(problem.x0, float), 0.0, problem.p_default)) == 3
+    pool.close()

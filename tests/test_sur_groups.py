@@ -51,3 +51,11 @@ def test_all_groups_at_once_equal_one_group_at_a_time(plan):
 def test_non_finite_plans_are_refused():
     with pytest.raises(ValueError, match="finite"):
         sur_groups(np.array([[np.nan, 1.0]]), np.array([0]), 0.1)
+
+
+def test_a_group_without_weight_on_an_interval_is_refused_like_sur_refuses_it():
+    w_rel = np.array([[0.5, 0.5, 0.0, 0.0], [1.0, 0.0, 0.0, -0.1]])  # group 2 has no weight on interval 2
+    with pytest.raises(ValueError, match="no positive weight"):
+        sur_groups(w_rel, np.array([0, 2]), 0.1)
+    with pytest.raises(ValueError):
+        sur(np.clip(w_rel[:, 2:], 0, 1).T, 0.1)

@@ -169,7 +169,8 @@ class SurCompiled(Compiled):
 
     @property
     def nlps(self) -> list[RelaxedNlp]:
-        """The relaxed NLP of each part (one per agent when decomposed)."""
+        """The relaxed NLP of each part (one per agent when decomposed; agents of one shape share
+        their first agent's, with its problem: :class:`~solvers.mpc.fast_mpc.SharedShapeNlp`)."""
         return [part.nlp for part in self.mpc.parts]
 
     def reset(self) -> None:
@@ -190,7 +191,7 @@ class SurCompiled(Compiled):
     def solve(self, x0: np.ndarray, t0_s: float, p: np.ndarray) -> Solution:
         res = self.mpc.solve(x0, t0_s, p)
         solver = self.nlp_solver
-        extra = {"nlp_iterations": res.iterations, "nlp": solver}
+        extra = {"nlp_iterations": res.iterations, "nlp": solver, "workers": self.mpc.workers}
         if self._choice:
             extra["nlp_choice"] = self._choice
         if not np.isfinite(res.w).all():

@@ -44,7 +44,7 @@ from ..transcription import jit as jit_c
 from ..transcription.jit import jit_mode
 from ..transcription.nlp import NlpResult, RelaxedNlp
 from .nlp_choice import Trial, clearly_fatrop, decide, run_trial
-from .parallel import PartPool
+from .parallel import PartPool, solve_parts
 
 NLP_SOLVERS = ("auto", "ipopt", "fatrop")
 WARM_STARTS = ("shift", "previous", "none")
@@ -479,6 +479,11 @@ class MpcNlp:
         return "" if self.jit_compiled else "the C libraries could not be built or loaded (see the JitWarning)"
 
     @property
+    def workers(self) -> int:
+        """The processes that solve the parts of a sample (1: this one, one part after the other)."""
+        return self.pool.workers if self.pool is not None else 1
+
+    @property
     def decomposed(self) -> bool:
         return self.subproblems is not None
 
@@ -511,9 +516,11 @@ class MpcNlp:
         if self.pool is not None:
             results = self.pool.solve(x0, t0_s, p)
         else:
-            results = [
-                part.solve(x0[s.states], t0_s, s.local_parameters(p)) for s, part in zip(self.subproblems, self.parts)
-            ]
+            solved, failure = solve_parts(self.parts, self.subproblems, range(len(self.parts)), x0, t0_s, p)
+            if failure is not None:
+                raise failure
+            results = [solved[i] for i in range(len(self.parts))]
+
         objective, iterations, status, messages = 0.0, 0, "ok", []
         for sub, res in zip(self.subproblems, results):
             x[:, sub.states], w[:, sub.modes], u[:, sub.controls] = res.x, res.w, res.u

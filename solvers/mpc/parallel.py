@@ -52,6 +52,22 @@ def _compact(res: NlpResult) -> NlpResult:
     )  # fmt: skip
 
 
+def solve_parts(
+    parts: Sequence[Any], subs: Sequence[SubProblem], mine: Sequence[int], x0: np.ndarray, t0_s: float, p: np.ndarray
+) -> tuple[dict[int, NlpResult], Exception | None]:
+    """Agents ``mine`` solved one after the other from the same state and parameters: their
+    results, and the first exception if one raised. Every agent is solved even when one raises,
+    in a worker of a pool as in the serial loop, so that both keep the same warm starts."""
+    results: dict[int, NlpResult] = {}
+    failure = None
+    for i in mine:
+        try:
+            results[i] = parts[i].solve(x0[subs[i].states], t0_s, subs[i].local_parameters(p))
+        except Exception as exc:  # noqa: BLE001 - the sample's failure, raised once all are solved
+            failure = failure or exc
+    return results, failure
+
+
 def _serve(conn: Connection, parts: Sequence[Any], subs: Sequence[SubProblem], mine: Sequence[int]) -> None:
     """A worker's loop: solve or reset its agents when told, until the pipe closes."""
     while True:
@@ -62,7 +78,10 @@ def _serve(conn: Connection, parts: Sequence[Any], subs: Sequence[SubProblem], m
         try:
             if message[0] == "solve":
                 _, x0, t0_s, p = message
-                answer = [_compact(parts[i].solve(x0[subs[i].states], t0_s, subs[i].local_parameters(p))) for i in mine]
+                solved, failure = solve_parts(parts, subs, mine, x0, t0_s, p)
+                if failure is not None:
+                    raise failure
+                answer = [_compact(solved[i]) for i in mine]
             elif message[0] == "reset":
                 answer = [parts[i].reset() for i in mine]
             else:
@@ -80,8 +99,13 @@ _OPEN: weakref.WeakSet = weakref.WeakSet()
 other process keeps a pipe open (a pool's workers read end-of-file when it closes)."""
 
 
-def _stop(conns: list[Connection], pids: list[int]) -> None:
-    """Tell the workers to stop, close the pipes, and reap the workers (killed if they do not exit)."""
+def _stop(conns: list[Connection], pids: list[int], owner_pid: int) -> None:
+    """Tell the workers to stop, close the pipes, and reap the workers (killed if they do not exit);
+    in a process forked from the owner, only close its copies of the pipes."""
+    if os.getpid() != owner_pid:
+        for conn in conns:
+            conn.close()
+        return
     for conn in conns:
         with contextlib.suppress(OSError, ValueError):
             conn.send(("stop",))
@@ -109,9 +133,14 @@ class PartPool:
         self.mine = [list(range(w, len(self.parts), self.workers)) for w in range(self.workers)]
         self._conns: list[Connection] = []
         self._pids: list[int] = []
+        self._owner_pid = os.getpid()
+        self._broken = ""
+        self._finalizer = weakref.finalize(self, _stop, self._conns, self._pids, self._owner_pid)  # before a fork
         for w in range(1, self.workers):
             self._fork(w)
-        self._finalizer = weakref.finalize(self, _stop, self._conns, self._pids)
+
+    def __getstate__(self):
+        raise TypeError("a pool of NLP worker processes cannot be pickled: compile where it solves")
 
     def _fork(self, w: int) -> None:
         parent_end, child_end = Pipe()
@@ -129,14 +158,35 @@ class PartPool:
         self._conns.append(parent_end)
         self._pids.append(pid)
 
-    def _gather(self, results: list) -> None:
-        """Each worker's answer into ``results`` (by agent); a SolverError if one failed or died."""
-        errors = []
+    def _check_usable(self) -> None:
+        if not self._finalizer.alive:
+            raise SolverError("the pool of NLP workers is closed")
+        if os.getpid() != self._owner_pid:
+            raise SolverError("the pool of NLP workers belongs to the process that compiled it")
+        if self._broken:
+            raise SolverError(f"the pool of NLP workers is broken: {self._broken}")
+
+    def _send(self, message: tuple) -> list[int]:
+        """``message`` to every worker; the workers it reached (a dead one breaks the pool)."""
+        reached = []
         for w, conn in enumerate(self._conns, start=1):
             try:
-                kind, answer = conn.recv()
+                conn.send(message)
+                reached.append(w)
+            except OSError:
+                self._broken = self._broken or f"worker {w} died (its pipe is closed)"
+        return reached
+
+    def _gather(self, results: list, reached: list[int]) -> None:
+        """The answers of the workers in ``reached`` into ``results`` (by agent); a SolverError if
+        one failed or died, or the pool broke (every sent request is answered first)."""
+        errors = [self._broken] if self._broken else []
+        for w in reached:
+            try:
+                kind, answer = self._conns[w - 1].recv()
             except (EOFError, OSError):
                 kind, answer = "error", "the worker process died"
+                self._broken = self._broken or f"worker {w} died"
             if kind != "ok":
                 errors.append(f"worker {w}: {answer}")
                 continue
@@ -147,30 +197,24 @@ class PartPool:
 
     def solve(self, x0: np.ndarray, t0_s: float, p: np.ndarray) -> list[NlpResult]:
         """Every agent's relaxed solution from the same measured state and parameters, in agent order."""
-        if not self._finalizer.alive:
-            raise SolverError("the pool of NLP workers is closed")
-        for conn in self._conns:
-            conn.send(("solve", x0, t0_s, p))
+        self._check_usable()
+        reached = self._send(("solve", x0, t0_s, p))
         results: list = [None] * len(self.parts)
-        failure = None
-        try:
-            for i in self.mine[0]:
-                sub = self.subs[i]
-                results[i] = self.parts[i].solve(x0[sub.states], t0_s, sub.local_parameters(p))
-        except Exception as exc:  # noqa: BLE001 - raised after the workers' answers are read
-            failure = exc
-        self._gather(results)  # always: an unread answer would be taken for the next sample's
+        solved, failure = solve_parts(self.parts, self.subs, self.mine[0], x0, t0_s, p)
+        for i, res in solved.items():
+            results[i] = res
+        self._gather(results, reached)  # always: an unread answer would be taken for the next sample's
         if failure is not None:
             raise failure
         return results
 
     def reset(self) -> None:
         """Forget every agent's warm start, in every worker."""
-        for conn in self._conns:
-            conn.send(("reset",))
+        self._check_usable()
+        reached = self._send(("reset",))
         for i in self.mine[0]:
             self.parts[i].reset()
-        self._gather([None] * len(self.parts))
+        self._gather([None] * len(self.parts), reached)
 
     def close(self) -> None:
         """End the workers (also done when the pool is collected or this process exits)."""

@@ -147,10 +147,14 @@ def sur_groups(w_rel: np.ndarray, starts: np.ndarray, dt: float) -> tuple[np.nda
     sizes = np.diff(bounds)
     rel = np.clip(a, 0.0, 1.0)
     if sizes.size and (sizes == sizes[0]).all():  # groups of one size: one reduction over all
-        rel = (rel.reshape(n, -1, sizes[0]) / rel.reshape(n, -1, sizes[0]).sum(axis=2, keepdims=True)).reshape(n, nw)
+        sums = rel.reshape(n, -1, sizes[0]).sum(axis=2, keepdims=True)
+        rel = (rel.reshape(n, -1, sizes[0]) / np.where(sums > 0, sums, np.nan)).reshape(n, nw)
     else:
         for lo, hi in zip(bounds[:-1], bounds[1:]):
-            rel[:, lo:hi] = rel[:, lo:hi] / rel[:, lo:hi].sum(axis=1, keepdims=True)
+            sums = rel[:, lo:hi].sum(axis=1, keepdims=True)
+            rel[:, lo:hi] = rel[:, lo:hi] / np.where(sums > 0, sums, np.nan)
+    if not np.all(np.isfinite(rel)):  # sur() refuses such a group (its columns must sum to 1)
+        raise ValueError("w_rel: a group has no positive weight on some interval (SUR needs a simplex point)")
     d = np.full(n, float(dt))
     chosen = _sur_group_modes(np.ascontiguousarray(rel * d[:, None]), bounds, np.cumsum(d), d, _TIE_RTOL)
     w = np.zeros((n, nw))

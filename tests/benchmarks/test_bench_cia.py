@@ -109,10 +109,11 @@ def test_bench_cia_call_small(benchmark, name):
 
 
 def _pycombina_solve(pycombina, w_rel: np.ndarray, max_switches: int) -> tuple[float, np.ndarray]:
-    """One pycombina call on the same instance: BinApprox on the time points, the same per-mode
-    switch limit, CombinaBnB (its progress output discarded)."""
+    """One pycombina call on the same instance: BinApprox on the time points (on a copy, with no
+    rounding of entries near 0 or 1: its default ``binary_threshold`` changes the problem, in
+    place), the same per-mode switch limit, CombinaBnB (its progress output discarded)."""
     t = DT * np.arange(w_rel.shape[1] + 1)
-    binapprox = pycombina.BinApprox(t=t, b_rel=w_rel)
+    binapprox = pycombina.BinApprox(t=t, b_rel=w_rel.copy(), binary_threshold=0.0)
     binapprox.set_n_max_switches(n_max_switches=[max_switches] * w_rel.shape[0])
     with contextlib.redirect_stdout(io.StringIO()):
         pycombina.CombinaBnB(binapprox).solve()

@@ -10,6 +10,8 @@ accurate one used for the plant of the closed loop and for mintOC reference valu
 
 from __future__ import annotations
 
+from typing import Any, cast
+
 import casadi as ca
 
 from .problem import INTEGRATORS, Problem, ProblemError
@@ -63,13 +65,14 @@ class NumericCall:
         import numpy as np
 
         self.function = function
-        self._buffer, self._trigger = function.buffer()
+        buffer, self._trigger = function.buffer()
+        self._buffer = cast(Any, buffer)  # casadi's stubs ask set_arg(i, buffer, size); it takes a memoryview
         self._inputs = [np.zeros(function.nnz_in(i)) for i in range(function.n_in())]
         self._outputs = [np.zeros(function.nnz_out(i)) for i in range(function.n_out())]
         for i, array in enumerate(self._inputs):
-            self._buffer.set_arg(i, memoryview(array))
+            self._buffer.set_arg(i, array.data)
         for i, array in enumerate(self._outputs):
-            self._buffer.set_res(i, memoryview(array))
+            self._buffer.set_res(i, array.data)
 
     def __call__(self, *args):
         """The outputs (flat arrays, copies) for dense inputs ``args`` (arrays or numbers)."""

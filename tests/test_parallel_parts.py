@@ -105,3 +105,15 @@ def test_a_pool_is_not_pickled_and_not_used_from_a_forked_process():
     assert os.waitstatus_to_exitcode(status) == 0
     assert len(pool.solve(np.asarray(problem.x0, float), 0.0, problem.p_default)) == 3
     pool.close()
+
+
+def test_workers_are_primed_before_the_pool_is_ready_and_keep_no_warm_start():
+    """Each process warms up its copy of the solvers when the pool is made (no page faults left
+    for the first sample) and then forgets it: the first sample is a cold solve, as in the serial loop."""
+    problem = fleet()
+    serial = solvers.get("sur")(workers=1).compile(problem).solve(problem.x0, 0.0, problem.p_default)
+    compiled = solvers.get("sur")(workers=2).compile(problem)
+    assert all(part._last is None for part in compiled.mpc.parts)
+    first = compiled.solve(problem.x0, 0.0, problem.p_default)
+    np.testing.assert_array_equal(first.w_rel, serial.w_rel)
+    compiled.mpc.pool.close()

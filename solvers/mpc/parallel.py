@@ -68,6 +68,17 @@ def solve_parts(
     return results, failure
 
 
+def _prime(parts: Sequence[Any], mine: Sequence[int]) -> None:
+    """One warm-up of every solver this process's agents use (a forked process writes its copy of
+    the solvers' memory on first use: page faults that would land in the first sample), then
+    forget every warm start."""
+    bases = {id(b): b for b in (getattr(parts[i], "base", parts[i]) for i in mine)}
+    for base in bases.values():
+        base.warm_up()
+    for i in mine:
+        parts[i].reset()
+
+
 def _serve(conn: Connection, parts: Sequence[Any], subs: Sequence[SubProblem], mine: Sequence[int]) -> None:
     """A worker's loop: solve or reset its agents when told, until the pipe closes."""
     while True:
@@ -138,6 +149,8 @@ class PartPool:
         self._finalizer = weakref.finalize(self, _stop, self._conns, self._pids, self._owner_pid)  # before a fork
         for w in range(1, self.workers):
             self._fork(w)
+        _prime(self.parts, self.mine[0])
+        self._gather([None] * len(self.parts), list(range(1, self.workers)))  # every worker primed
 
     def __getstate__(self):
         raise TypeError("a pool of NLP worker processes cannot be pickled: compile where it solves")
@@ -150,6 +163,8 @@ class PartPool:
                 parent_end.close()
                 for conn in list(_OPEN):
                     conn.close()
+                _prime(self.parts, self.mine[w])
+                child_end.send(("ok", []))  # primed: ready for the first sample
                 _serve(child_end, self.parts, self.subs, self.mine[w])
             finally:
                 os._exit(0)

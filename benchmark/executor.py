@@ -42,8 +42,7 @@ import solvers
 from formulations.errors import MiocpBenchError
 from formulations.spec import options_json
 from solvers.backends.sur import WORKERS_ENV
-from solvers.base import NOTICE_ENV
-from solvers.mpc.parallel import available_cores
+from solvers.base import NOTICE_ENV, available_cores
 
 from .forkserver import Forked, ForkServer, ForkServerError
 from .runner import Case, base_row, run_case

@@ -75,11 +75,14 @@ class NumericCall:
             self._buffer.set_res(i, array.data)
 
     def __call__(self, *args):
-        """The outputs (flat arrays, copies) for dense inputs ``args`` (arrays or numbers)."""
+        """The outputs (flat arrays, copies) for dense inputs ``args`` (arrays or numbers; None: zeros)."""
         import numpy as np
 
         for array, value in zip(self._inputs, args):
-            array[:] = np.ravel(value)
+            if value is None:
+                array.fill(0.0)
+            else:
+                array[:] = np.ravel(value)
         self._trigger()
         if self._buffer.ret() != 0:
             raise RuntimeError(f"{self.function.name()}: evaluation failed (return code {self._buffer.ret()})")

@@ -192,6 +192,14 @@ NOTICE_ENV = "MIOCP_BENCH_NOTICES"
 process shows while the run goes on."""
 
 
+def available_cores() -> int:
+    """The cores this process may run on (its CPU affinity where the platform has one)."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):
+        return os.cpu_count() or 1
+
+
 def notify(message: str) -> None:
     """Tell the user what a long compile step is doing (e.g. that NLP functions are compiled to
     C, and for how long), while it happens: in a worker of the harness, one line the suite

@@ -30,9 +30,8 @@ import numpy as np
 
 from formulations.problem import Problem
 
-from ..base import Capabilities, Compiled, Solution, Solver, SolverError
+from ..base import Capabilities, Compiled, Solution, Solver, SolverError, available_cores
 from ..mpc.fast_mpc import MpcNlp, NlpSettings, part_settings
-from ..mpc.parallel import available_cores
 from ..transcription.jit import jit_mode
 from ..transcription.nlp import RelaxedNlp
 from .relaxed import RelaxedNlpOptions, round_plan

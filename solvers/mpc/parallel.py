@@ -36,14 +36,6 @@ from ..transcription.nlp import NlpResult
 _EMPTY = np.zeros(0)
 
 
-def available_cores() -> int:
-    """The cores this process may run on."""
-    try:
-        return len(os.sched_getaffinity(0))
-    except (AttributeError, OSError):
-        return os.cpu_count() or 1
-
-
 def _compact(res: NlpResult) -> NlpResult:
     """What the sample needs of a worker's solution (the warm start stays with the worker)."""
     return NlpResult(

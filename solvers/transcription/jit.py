@@ -33,7 +33,7 @@ from pathlib import Path
 
 import casadi as ca
 
-from ..base import notify
+from ..base import available_cores, notify
 
 JIT_FLAGS = ("-O1", "-fPIC", "-shared")
 """gcc flags: -O1 is what pays (-O0 code runs no faster than CasADi's interpreter); -O2/-O3
@@ -168,10 +168,7 @@ def compiled_libraries(solvers: list[ca.Function], stems: list[str]) -> list[Pat
     with tempfile.TemporaryDirectory(prefix="miocp-jit-") as tmp:
         sources = [_generate(s, stem, Path(tmp) / str(i), compiler) for i, (s, stem) in enumerate(zip(solvers, stems))]
         missing = {src.target: src for src in sources if not src.target.exists()}
-        try:
-            cores = len(os.sched_getaffinity(0))
-        except (AttributeError, OSError):
-            cores = os.cpu_count() or 1
+        cores = available_cores()
         failures: dict[Path, str] = {}
         if missing:
             workers = max(1, min(len(missing), cores))

@@ -24,7 +24,7 @@ import casadi as ca
 import numpy as np
 
 from formulations import mode_rules
-from formulations.integrators import step_function
+from formulations.integrators import NumericCall, step_function
 from formulations.limits import check_nlp_memory
 from formulations.problem import Problem, ProblemError
 
@@ -87,9 +87,10 @@ class NlpResult:
     end_time_s: float = float("nan")  # the horizon length T (free-end-time problems), else NaN
 
 
-class BufferedCall:
-    """An nlpsol called through CasADi's FunctionBuffer: inputs copied into arrays it reads in
-    place, outputs written into arrays it owns, no DM conversion.
+class BufferedCall(NumericCall):
+    """An nlpsol called through CasADi's FunctionBuffer (:class:`~formulations.integrators.NumericCall`):
+    inputs copied into arrays it reads in place, outputs written into arrays it owns, no DM
+    conversion; inputs and outputs by name, and the solver's stats.
 
     A call through ``solver(**args)`` converts every numpy input to a DM and every output back
     (~50 us per vector of a few hundred entries); for the ~1 ms warm-started MPC solves of one
@@ -97,28 +98,16 @@ class BufferedCall:
     """
 
     def __init__(self, solver: ca.Function):
+        super().__init__(solver)
         self.solver = solver
-        self._buffer, self._trigger = solver.buffer()
-        self.inputs = {name: np.zeros(solver.nnz_in(i)) for i, name in enumerate(solver.name_in())}
-        self.outputs = {name: np.zeros(solver.nnz_out(i)) for i, name in enumerate(solver.name_out())}
-        for i, array in enumerate(self.inputs.values()):
-            self._buffer.set_arg(i, memoryview(array))
-        for i, array in enumerate(self.outputs.values()):
-            self._buffer.set_res(i, memoryview(array))
+        self.inputs = dict(zip(solver.name_in(), self._inputs))
+        self.outputs = dict(zip(solver.name_out(), self._outputs))
 
-    def __call__(self, **args: np.ndarray) -> tuple[dict[str, np.ndarray], dict]:
+    def __call__(self, **args: np.ndarray) -> tuple[dict[str, np.ndarray], dict]:  # type: ignore[override]
         """Solve with the given inputs (missing ones are 0, like nlpsol's defaults for the
         multipliers); returns copies of the outputs and the solver's stats."""
-        for name, array in self.inputs.items():
-            value = args.get(name)
-            if value is None:
-                array.fill(0.0)
-            else:
-                array[:] = np.ravel(value)
-        self._trigger()
-        if self._buffer.ret() != 0:
-            raise RuntimeError(f"{self.solver.name()}: evaluation failed (return code {self._buffer.ret()})")
-        return {name: array.copy() for name, array in self.outputs.items()}, self._buffer.stats()
+        outputs = super().__call__(*(args.get(name) for name in self.inputs))
+        return dict(zip(self.outputs, outputs)), self._buffer.stats()
 
 
 def _rule_rows(rows: _Rows, problem: Problem, ws: list[ca.SX]) -> None:

@@ -344,19 +344,19 @@ class Problem:
             raise ProblemError("terminal_cost: evaluates to NaN or inf at x0 with the default parameters")
 
     # ----------------------------------------------------------------- sizes and grid
-    @property
+    @cached_property
     def nx(self) -> int:
         return int(self.x.numel())
 
-    @property
+    @cached_property
     def nw(self) -> int:
         return int(self.w.numel())
 
-    @property
+    @cached_property
     def nu(self) -> int:
         return int(self.u.numel())
 
-    @property
+    @cached_property
     def np_(self) -> int:
         return int(self.p.numel())
 

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import warnings
+from dataclasses import replace
 
 import casadi as ca
 import numpy as np
@@ -590,3 +591,31 @@ def test_scaling_tool_writes_table_csv_and_figure(tmp_path):
     assert "| config | robots | N |" in (tmp_path / "fast_mpc_scaling.md").read_text()
     with pytest.raises(SystemExit):
         scaling.main(["--configs", "warp"])
+
+
+def test_fatrop_ignores_initial_multipliers_so_its_warm_start_passes_none():
+    """CasADi's fatrop interface hands fatrop the primal guess only (fatrop estimates the
+    multipliers itself): a warm solve from the shifted last solution gives the same bits with its
+    multipliers, with random ones and with none. Were that to change in a CasADi release, fatrop's
+    warm start should pass the duals again (NlpSettings.pass_duals)."""
+    from solvers.mpc.fast_mpc import WarmStartedNlp, solver_options
+
+    problem = formulations.build("nsb_static", t_final_s=0.5)
+    sub = MpcNlp(problem, NlpSettings()).subproblems[0]
+    part = WarmStartedNlp(sub.problem, NlpSettings())
+    assert not part.settings.pass_duals and replace(part.settings, solver="ipopt").pass_duals
+    p = sub.local_parameters(problem.p_default)
+    first = part.solve_cold(part.nlp.problem.x0, 0.0, p)
+    nlp = part.nlp
+    nlp.solver = nlp.create_solver("fatrop", solver_options(part.settings, "warm"))
+    guess = nlp.shift(first.primal)
+    lam_x, lam_g = nlp.shift_duals(first.lam_x, first.lam_g)
+    rng = np.random.default_rng(0)
+    runs = [
+        nlp.solve(first.x[1], problem.dt_s, p, guess=guess.copy(), lam_x=lx, lam_g=lg)
+        for lx, lg in [(lam_x, lam_g), (rng.normal(size=lam_x.size), rng.normal(size=lam_g.size)), (None, None)]
+    ]
+    for other in runs[1:]:
+        np.testing.assert_array_equal(other.primal, runs[0].primal)
+        np.testing.assert_array_equal(other.lam_g, runs[0].lam_g)
+        assert other.iterations == runs[0].iterations

@@ -25,7 +25,8 @@ def per_group(w_rel: np.ndarray, sizes: list[int], dt: float) -> tuple[np.ndarra
 
 @st.composite
 def plans(draw):
-    sizes = draw(st.lists(st.integers(1, 5), min_size=1, max_size=6))
+    wide = draw(st.booleans())  # groups of 8 or more modes take the NumPy path, narrower ones the compiled loop
+    sizes = draw(st.lists(st.integers(1, 12 if wide else 7), min_size=1, max_size=4 if wide else 6))
     n = draw(st.integers(1, 30))
     grid = draw(st.sampled_from([None, 0.25, 0.5]))  # coarse values make exact ties
     values = st.floats(-0.2, 1.2) if grid is None else st.sampled_from([0.0, grid, 2 * grid, 1.0])

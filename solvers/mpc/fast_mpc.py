@@ -7,7 +7,8 @@ What makes a sample cheap, each a setting of :class:`NlpSettings` (measured in d
   linear in the agents, and an agent far from its obstacle converges in a few iterations
   instead of waiting for the one that is not. Otherwise one centralized NLP.
 - **Warm start**: the last solution shifted one interval ahead, primal and dual
-  (``warm_start=shift``), and the interior-point method restarted close to the central path
+  (``warm_start=shift``; CasADi's fatrop interface takes the primal only and estimates the
+  multipliers itself, so fatrop is given none), and the interior-point method restarted close to the central path
   (a small initial barrier ``mu_init``, solution pushed only 1e-8 into the bounds), converged to
   ``warm_tol`` (the next sample refines it). The paper restarts from the unshifted primal
   (``previous``) with the solver's defaults.
@@ -100,6 +101,13 @@ class NlpSettings(DiscretisationOptions, IpoptOptions, TimeLimitOptions):
     def warm_duals(self) -> bool:
         """Warm-start the multipliers too, with a restarted barrier (mu_init > 0)."""
         return self.warm_start != "none" and self.mu_init > 0
+
+    @property
+    def pass_duals(self) -> bool:
+        """Hand the shifted multipliers to the solver: Ipopt reads them; CasADi's fatrop interface
+        takes only the primal guess (fatrop estimates the multipliers itself: the same bits with
+        or without them), so fatrop's warm start is the primal and the restarted barrier."""
+        return self.warm_duals and self.solver != "fatrop"
 
     @property
     def warm_max_iter(self) -> int:
@@ -309,7 +317,7 @@ class WarmStartedNlp:
         guess = nlp.shift(last.primal) if shift else last.primal.copy()
         guess[nlp.idx_x[0]] = x0
         lam_x = lam_g = None
-        if settings.warm_duals:
+        if settings.pass_duals:
             lam_x, lam_g = nlp.shift_duals(last.lam_x, last.lam_g) if shift else (last.lam_x, last.lam_g)
         return nlp.solve(x0, t0_s, p, guess=guess, lam_x=lam_x, lam_g=lam_g)
 

@@ -137,30 +137,88 @@ def sur_groups(w_rel: np.ndarray, starts: np.ndarray, dt: float) -> tuple[np.nda
     interval length; returns the binary plan (N, n_w) and the largest :func:`rounding_error`.
 
     The same numbers as one :func:`sur` and :func:`rounding_error` call per group, in one pass:
-    an MPC step of a fleet rounds 30 groups per sample, where the per-call checks cost more than SUR.
+    an MPC step rounds every agent's group at every sample, where a NumPy call per step of the
+    recipe costs more than SUR itself (groups of up to 7 modes: one compiled loop; wider groups
+    are normalised by NumPy, whose sums of 8 or more terms are pairwise, not left to right).
     """
     a = np.asarray(w_rel, dtype=float)
-    if a.ndim != 2 or not np.all(np.isfinite(a)):
+    if a.ndim != 2:
         raise ValueError(f"w_rel must be a finite (N, n_w) array, got shape {a.shape}")
-    n, nw = a.shape
-    bounds = np.append(np.asarray(starts, dtype=np.int64), nw)
-    sizes = np.diff(bounds)
-    rel = np.clip(a, 0.0, 1.0)
-    if sizes.size and (sizes == sizes[0]).all():  # groups of one size: one reduction over all
-        sums = rel.reshape(n, -1, sizes[0]).sum(axis=2, keepdims=True)
-        rel = (rel.reshape(n, -1, sizes[0]) / np.where(sums > 0, sums, np.nan)).reshape(n, nw)
+    bounds = np.append(np.asarray(starts, dtype=np.int64), a.shape[1])
+    if bounds.size > 1 and np.diff(bounds).max() < _SEQUENTIAL_SUM_MAX:
+        w = np.zeros(a.shape)
+        code, eta = _sur_groups_fused(np.ascontiguousarray(a), bounds, float(dt), _TIE_RTOL, w)
     else:
-        for lo, hi in zip(bounds[:-1], bounds[1:]):
-            sums = rel[:, lo:hi].sum(axis=1, keepdims=True)
-            rel[:, lo:hi] = rel[:, lo:hi] / np.where(sums > 0, sums, np.nan)
-    if not np.all(np.isfinite(rel)):  # sur() refuses such a group (its columns must sum to 1)
+        code, w, eta = _sur_groups_numpy(a, bounds, float(dt))
+    if code == 1:
+        raise ValueError(f"w_rel must be a finite (N, n_w) array, got shape {a.shape}")
+    if code == 2:  # sur() refuses such a group (its columns must sum to 1)
         raise ValueError("w_rel: a group has no positive weight on some interval (SUR needs a simplex point)")
-    d = np.full(n, float(dt))
+    return w, eta
+
+
+_SEQUENTIAL_SUM_MAX = 8
+"""NumPy sums fewer than this many terms left to right (more: pairwise); the compiled loop of
+:func:`sur_groups` sums left to right, so it serves groups narrower than this, to the bit."""
+
+
+def _sur_groups_numpy(a: np.ndarray, bounds: np.ndarray, dt: float) -> tuple[int, np.ndarray, float]:
+    """:func:`sur_groups` with NumPy's normalisation (any group width); (error code, plan, eta)."""
+    n, nw = a.shape
+    if not np.all(np.isfinite(a)):
+        return 1, a, 0.0
+    rel = np.clip(a, 0.0, 1.0)
+    for lo, hi in zip(bounds[:-1], bounds[1:]):
+        sums = rel[:, lo:hi].sum(axis=1, keepdims=True)
+        rel[:, lo:hi] = rel[:, lo:hi] / np.where(sums > 0, sums, np.nan)
+    if not np.all(np.isfinite(rel)):
+        return 2, a, 0.0
+    d = np.full(n, dt)
     chosen = _sur_group_modes(np.ascontiguousarray(rel * d[:, None]), bounds, np.cumsum(d), d, _TIE_RTOL)
     w = np.zeros((n, nw))
     w[np.arange(n)[:, None], chosen] = 1.0
     eta = float(np.max(np.abs(np.cumsum((rel - w) * d[:, None], axis=0)))) if w.size else 0.0
-    return w, eta
+    return 0, w, eta
+
+
+@njit(cache=True)
+def _sur_groups_fused(a: np.ndarray, bounds: np.ndarray, dt: float, tie_rtol: float, w: np.ndarray):
+    """:func:`_sur_groups_numpy` for groups of fewer than 8 modes in one loop, writing the plan
+    into ``w`` (zeros): clip, normalise (left-to-right sums, as NumPy's), SUR with the ties of
+    :func:`_sur_modes`, and the running rounding error, in NumPy's order of operations.
+    Returns (0 ok, 1 not finite, 2 a group without weight on an interval; eta)."""
+    n, nw = a.shape
+    for k in range(n):
+        for i in range(nw):
+            if not np.isfinite(a[k, i]):
+                return 1, 0.0
+    acc, err, rel = np.zeros(nw), np.zeros(nw), np.zeros(nw)
+    elapsed, eta = 0.0, 0.0
+    for k in range(n):
+        elapsed += dt
+        for g in range(len(bounds) - 1):
+            lo, hi = bounds[g], bounds[g + 1]
+            total = 0.0
+            for i in range(lo, hi):
+                rel[i] = min(max(a[k, i], 0.0), 1.0)
+                total = rel[i] if i == lo else total + rel[i]
+            if not total > 0:
+                return 2, 0.0
+            best = -np.inf
+            for i in range(lo, hi):
+                rel[i] = rel[i] / total
+                acc[i] += rel[i] * dt
+                best = max(best, acc[i])
+            threshold = best - tie_rtol * elapsed
+            j = lo
+            while acc[j] < threshold:
+                j += 1
+            w[k, j] = 1.0
+            acc[j] -= dt
+        for i in range(nw):
+            err[i] += (rel[i] - w[k, i]) * dt
+            eta = max(eta, abs(err[i]))
+    return 0, eta
 
 
 @njit(cache=True)

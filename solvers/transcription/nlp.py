@@ -16,6 +16,7 @@ Riccati recursion exploits the stages); Ipopt and the other backends do not care
 
 from __future__ import annotations
 
+import functools
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -378,21 +379,27 @@ class RelaxedNlp:
 
     def shift(self, primal: np.ndarray) -> np.ndarray:
         """Move a solution one interval ahead (the last interval and node are repeated)."""
-        out = primal.copy()
-        for idx in (self.idx_x, self.idx_s, self.idx_w, self.idx_u):
-            out[idx[:-1]] = primal[idx[1:]]
-        return out
+        return primal[self._shift_order[0]]
 
     def shift_duals(self, lam_x: np.ndarray, lam_g: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The multipliers of a solution moved one interval ahead, like :meth:`shift` moves the primal:
         bound multipliers per variable block, constraint multipliers per row block (last repeated)."""
-        lam_x = self.shift(lam_x)
-        out = lam_g.copy()
+        by_variable, by_row = self._shift_order
+        return lam_x[by_variable], lam_g[by_row]
+
+    @functools.cached_property
+    def _shift_order(self) -> tuple[np.ndarray, np.ndarray]:
+        """Where :meth:`shift` takes each variable from, and :meth:`shift_duals` each row: one
+        gather per vector at every sample instead of a copy per block."""
+        by_variable = np.arange(self.n_var)
+        for idx in (self.idx_x, self.idx_s, self.idx_w, self.idx_u):
+            by_variable[idx[:-1]] = by_variable[idx[1:]]
+        by_row = np.arange(len(self.lbg))
         for key in ("dyn", "soft", "hard", "sos1"):
             idx = self.idx_g[key]
             if len(idx) > 1:
-                out[idx[:-1]] = lam_g[idx[1:]]
-        return lam_x, out
+                by_row[idx[:-1]] = by_row[idx[1:]]
+        return by_variable, by_row
 
     def step(self, x: np.ndarray, w: np.ndarray, u: np.ndarray, p: np.ndarray, t_s: float) -> tuple[np.ndarray, float]:
         """One interval of the NLP's own integrator from x with modes w and controls u: the next
@@ -456,7 +463,7 @@ class RelaxedNlp:
         """Solve from x0 at t0_s; ``w_lb``/``w_ub`` (N x nw) tighten the mode bounds for this solve.
 
         x0 and p are checked first (shape, NaN): bad input is a ProblemError naming it, not an
-        error from inside CasADi.
+        error from inside CasADi (fatrop given a NaN state iterates without end).
         """
         params = self.parameters(x0, t0_s, p)
         x0 = params[: self.problem.nx]

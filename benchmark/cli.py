@@ -299,7 +299,7 @@ def _execute(args: argparse.Namespace, plan: RunPlan, executor, store: ResultsSt
     current = invocation(
         " ".join([PROG, *plan.argv]),
         plan.suite.name,
-        executor.jobs,
+        None if args.scheduler not in (None, "local") else executor.jobs,  # a cluster's sharing is not known here
         args.scheduler,
         len(plan.cases),
         len(plan.cases) - len(todo),

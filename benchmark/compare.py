@@ -29,6 +29,23 @@ from formulations.spec import spec_label
 
 from .tables import scenario_labels
 
+__all__ = [
+    "config_label",
+    "with_keys",
+    "performance_ratios",
+    "profile",
+    "shifted_geometric_mean",
+    "summary",
+    "seed_statistics",
+    "paired_test",
+    "Threshold",
+    "parse_threshold",
+    "regressions",
+    "unmatched",
+    "benchmark_json_regressions",
+    "anytime_times",
+]
+
 RESULT_METRICS = (
     "cost",
     "switches",
@@ -150,7 +167,7 @@ def performance_ratios(rows: pd.DataFrame, metric: str) -> pd.DataFrame:
     compared on how far they are from the best one on each instance, not on raw numbers.
 
     ``metric="time"``: r = t / min t over the configurations' ok runs of the instance (t = solve_s,
-    floored at :data:`MIN_TIME_S`). ``metric="cost"``: r = 1 + (cost - best) / max(|best|,
+    floored at :data:`MIN_TIME_S`). ``metric="cost"``: r = 1 + (cost - best) / max(abs(best),
     :data:`MIN_COST_SCALE`). A run that is not ok or has no value, a missing run, and every run of
     an instance where no configuration is ok have r = inf.
     """
@@ -491,7 +508,7 @@ ANYTIME_GAP = 0.01
 
 
 def anytime_times(trace: Iterable[Sequence[Any]], gap: float = ANYTIME_GAP) -> tuple[float, float]:
-    """(time to the first incumbent, time to a relative gap (incumbent - bound) / max(|incumbent|, 1e-12)
+    """(time to the first incumbent, time to a relative gap (incumbent - bound) / max(abs(incumbent), 1e-12)
     of at most ``gap``) of a solver's anytime trace ``[[t_s, incumbent, bound], ...]`` (None or NaN:
     not known yet); NaN for what the trace never reaches."""
     first, closed = math.nan, math.nan

@@ -2,8 +2,9 @@
 
 Keys of the latest invocation at the top level (``command``, ``started_at``, ``finished_at``,
 ``version``, ``machine`` {cpu, cores, platform, python}, ``solver_versions``, ``jobs`` — how many
-runs shared the machine —, ``scheduler``, ``suite``), and every invocation into the folder
-(first run, resumes) in ``invocations``. The report prints them.
+runs shared the machine; null on a remote Dask cluster, whose workers' sharing the client does
+not know —, ``scheduler``, ``suite``), and every invocation into the folder (first run, resumes)
+in ``invocations``. The report prints them.
 """
 
 from __future__ import annotations

@@ -31,6 +31,12 @@ from formulations.problem import Problem
 
 from .simulate import Trajectory, at_nodes, evaluate_outputs
 
+__all__ = [
+    "metrics",
+    "trajectory_cost",
+    "violations",
+]
+
 
 def _constraint_values(problem: Problem, traj: Trajectory) -> tuple[np.ndarray, np.ndarray]:
     """Soft and hard constraint values at every sample time, shapes (n + 1, n_soft) and (n + 1, n_hard);

@@ -24,6 +24,17 @@ from formulations.integrators import NumericCall, step_function
 from formulations.problem import Problem, ProblemError
 from solvers.base import STATUSES, Compiled, Solution
 
+__all__ = [
+    "MODES",
+    "NoPlanError",
+    "Trajectory",
+    "closed_loop",
+    "open_loop",
+    "evaluate_outputs",
+    "at_nodes",
+    "worst_status",
+]
+
 MODES = ("closed_loop", "open_loop")
 """How a case runs: closed-loop MPC (:func:`closed_loop`) or one open-loop solve (:func:`open_loop`)."""
 

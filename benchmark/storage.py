@@ -30,6 +30,19 @@ from formulations.errors import MiocpBenchError
 from .inputs import InputError, check_file_name, inside, loads_json, read_text
 from .lock import FolderLock
 
+__all__ = [
+    "RESULT_COLUMNS",
+    "COLUMN_DTYPES",
+    "TRAJECTORY_COLUMNS",
+    "CorruptResults",
+    "ResultsStore",
+    "FolderCheck",
+    "load_results",
+    "check_folder",
+    "inspect_folder",
+    "normalise",
+]
+
 RESULT_COLUMNS = [
     "problem",
     "scenario",

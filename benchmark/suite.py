@@ -37,6 +37,19 @@ from formulations.spec import SpecError, spec_label, split_top_level
 from .inputs import InputError, loads_toml, read_text
 from .simulate import MODES
 
+__all__ = [
+    "Suite",
+    "Matrix",
+    "SuiteError",
+    "parse_suite",
+    "load_suite",
+    "builtin_suites",
+    "builtin_suite",
+    "parse_scenario",
+    "solver_spec",
+    "check_solver_spec",
+]
+
 _SUITE_KEYS = {"description", "repetitions", "timeout_s", "matrix"}
 _MATRIX_KEYS = {"scenarios", "problems", "solvers", "mode"}
 

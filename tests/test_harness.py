@@ -16,6 +16,7 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
+import reports
 from benchmark.executor import LocalExecutor
 from benchmark.forkserver import ForkServer
 from benchmark.runner import Case, run_case
@@ -295,7 +296,11 @@ def test_an_existing_dask_cluster_by_address_gives_the_serial_rows(tmp_path, ser
         proc = run_cli("run", *MATRIX, "--scheduler", cluster.scheduler_address, "--out", str(tmp_path))
     assert proc.returncode == 0, proc.stderr
     _same_rows(pd.DataFrame(json_rows(proc)).set_index("run_id").sort_index(), serial_rows)
-    assert json.loads((tmp_path / "metadata.json").read_text())["scheduler"].startswith("tcp://")
+    meta = json.loads((tmp_path / "metadata.json").read_text())
+    assert meta["scheduler"].startswith("tcp://")
+    assert meta["jobs"] is None  # the client does not know how many runs shared a worker machine
+    page = reports.render(tmp_path).read_text(encoding="utf-8")
+    assert "runs on the Dask cluster at tcp://" in page and "shared the machine" not in page
 
 
 def test_a_dask_scheduler_that_is_not_there_is_a_usage_error(tmp_path):

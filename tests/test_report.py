@@ -489,8 +489,7 @@ def test_metadata_json_is_shown_and_missing_keys_are_tolerated(paper_run, tmp_pa
         "miocp-bench 9.9.9",
         "Test CPU 3000, 64 cores",
         "casadi 1.2.3",
-        "4 runs shared the machine",
-        "tcp://10.0.0.1:8786",
+        "runs on the Dask cluster at tcp://10.0.0.1:8786",  # not "4 runs shared the machine": the workers' machines
         "2026-01-02T03:14:05+00:00",
         "--out &lt;script&gt;",
         "(suite paper)",

@@ -506,6 +506,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (UsageError, SchedulerError) as exc:
         print(f"{PROG}: error: {exc}", file=sys.stderr)
         return 2
+    except BrokenPipeError:  # the reader of stdout left (``miocp-bench list | head``): not an error of ours
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # nothing more to flush at exit
+        return 0
     except (OSError, ArrowException) as exc:  # unwritable --out, unreadable or corrupt results files
         print(f"{PROG}: error: {type(exc).__name__}: {exc}", file=sys.stderr)
         return 2

@@ -138,3 +138,19 @@ def test_a_report_that_fails_is_a_message_and_the_results_stay(tmp_path, monkeyp
     err = capsys.readouterr().err
     assert "the report was not written (RuntimeError: drawing failed)" in err and "Traceback" not in err
     assert len(check_folder(out)) == 1  # the run is stored
+
+
+def test_a_reader_that_leaves_early_is_not_an_error():
+    """``miocp-bench list | head -1``: the pipe closes after the first line; no error, exit 0."""
+    import subprocess
+    import sys
+
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "benchmark.cli", "list"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, bufsize=0
+    )
+    assert proc.stdout is not None and proc.stderr is not None
+    first = proc.stdout.readline()
+    proc.stdout.close()  # what head does after its line
+    stderr = proc.stderr.read().decode()
+    assert proc.wait(timeout=120) == 0 and first.startswith(b"scenarios"), stderr
+    assert "error" not in stderr.lower() and "Traceback" not in stderr, stderr

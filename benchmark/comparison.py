@@ -21,6 +21,7 @@ from pathlib import Path
 
 import pandas as pd
 
+import solvers
 from formulations.errors import MiocpBenchError
 
 from . import compare
@@ -154,6 +155,21 @@ def with_anytime(summary: pd.DataFrame, rows: pd.DataFrame, traces: dict[str, li
     return merged
 
 
+def _as_stored(label: str, present: set[str], folders: Sequence[str]) -> str:
+    """A configuration label as the rows spell it: ``bnb[time_limit_s=5]`` names the stored
+    ``bnb[time_limit_s=5.0]`` (the option is a float), in a folder's prefix too (``before:...``).
+    A label that the solver's options do not explain is left as given (paired_test names it)."""
+    if label in present:
+        return label
+    prefix, _, spec = label.partition(":") if label.partition(":")[0] in folders else ("", "", label)
+    try:
+        name, options = solvers.parse_spec(spec)
+        canonical = compare.config_label(name, solvers.create(name, **options).options_json())
+    except Exception:  # noqa: BLE001 - an unknown solver or option: paired_test says which labels exist
+        return label
+    return f"{prefix}:{canonical}" if prefix else canonical
+
+
 def compare_folders(
     directories: Sequence[str | Path],
     thresholds: Sequence[str] = (),
@@ -182,7 +198,8 @@ def compare_folders(
             seeds=compare.seed_statistics(rows),
         )
         if pair is not None:
-            result.paired = compare.paired_test(rows, *pair)
+            present = set(keyed["config"])
+            result.paired = compare.paired_test(rows, *(_as_stored(label, present, labels) for label in pair))
         for label, frame in zip(labels[1:], frames[1:]):
             result.regressions += [f"{label}: {line}" for line in compare.regressions(frames[0], frame, limits)]
             gone, new = compare.unmatched(frames[0], frame)

@@ -137,7 +137,8 @@ def test_an_output_folder_inside_a_results_folder_is_refused(folder):
     done = run_cli("compare", str(folder), "--out", str(folder / "cmp"))
     assert done.returncode == 2 and "results folder" in done.stderr
     assert len(done.stderr.strip().splitlines()) == 1
-    assert not (folder / "cmp").exists() and "compare" not in (folder / "metadata.json").read_text()[:200]
+    assert not (folder / "cmp").exists()
+    assert not json.loads((folder / "metadata.json").read_text())["command"].startswith("miocp-bench compare")
 
 
 @pytest.mark.parametrize("damage", ["not_a_folder", "truncated_parquet", "bad_threshold"])
@@ -171,3 +172,16 @@ def test_the_report_opens_with_the_comparison_and_the_searches_over_time(folder,
     assert (tmp_path / "figures" / "overview-anytime-gap.svg").stat().st_size > 1000
     table = pd.read_csv(tmp_path / "tables" / "overview.csv").set_index("config")
     assert table.loc["bnb", "first_incumbent_s"] <= table.loc["bnb", "gap_1pct_s"]
+
+
+def test_a_pair_label_is_read_as_the_solver_stores_its_options():
+    """``--pair sur 'bnb[time_limit_s=5]'`` names the stored ``bnb[time_limit_s=5.0]`` (a float
+    option), with a folder's prefix too; a label no solver explains is left for paired_test to refuse."""
+    from benchmark.comparison import _as_stored
+
+    present = {"sur", "bnb[time_limit_s=5.0]", "before:bnb[time_limit_s=5.0]", "after:sur"}
+    assert _as_stored("bnb[time_limit_s=5]", present, []) == "bnb[time_limit_s=5.0]"
+    assert _as_stored("before:bnb[time_limit_s=5]", present, ["before", "after"]) == "before:bnb[time_limit_s=5.0]"
+    assert _as_stored("sur", present, []) == "sur"
+    assert _as_stored("no_such_solver[x=1]", present, []) == "no_such_solver[x=1]"
+    assert _as_stored("bnb[no_such_option=1]", present, []) == "bnb[no_such_option=1]"

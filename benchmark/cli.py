@@ -320,7 +320,7 @@ def _execute(args: argparse.Namespace, plan: RunPlan, executor, store: ResultsSt
     def on_result(result) -> None:
         progress.update(result)
         if args.json:
-            print(_json_row(result.row), flush=True)
+            _out(_json_row(result.row))
 
     try:
         rows = run_cases(
@@ -332,7 +332,7 @@ def _execute(args: argparse.Namespace, plan: RunPlan, executor, store: ResultsSt
         record(plan.directory, current)
     atomic_write_text(plan.directory / "results.md", markdown_table(store.rows) + "\n")
     if not (args.json or args.quiet):
-        print(markdown_table(normalise(rows) if len(rows) else store.rows))
+        _out(markdown_table(normalise(rows) if len(rows) else store.rows))
     report_failed = False
     if not args.no_report:
         try:
@@ -486,11 +486,26 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     return 1 if result.regressions and args.fail_on else 0
 
 
+def _out(text: str) -> None:
+    """Print a line of ``run``'s output; once the reader of stdout has left (``| head``) the rest
+    goes nowhere and the runs go on: every run is stored, the report written, the exit code kept."""
+    try:
+        print(text, flush=True)
+    except BrokenPipeError:
+        _quiet_stdout()
+
+
+def _quiet_stdout() -> None:
+    os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # nothing left to flush at exit
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the console script; returns the exit code."""
+    command = None
     try:
         argv = list(sys.argv[1:] if argv is None else argv)
         args = _parser().parse_args(argv)
+        command = args.command
         args.argv = argv
         if args.command == "list":
             return _cmd_list()
@@ -506,9 +521,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (UsageError, SchedulerError) as exc:
         print(f"{PROG}: error: {exc}", file=sys.stderr)
         return 2
-    except BrokenPipeError:  # the reader of stdout left (``miocp-bench list | head``): not an error of ours
-        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # nothing more to flush at exit
-        return 0
+    except BrokenPipeError:  # the reader of stdout left (``miocp-bench list | head``): it had what it wanted
+        _quiet_stdout()
+        return 1 if command == "run" else 0  # run's own output goes through _out: this is unexpected there
     except (OSError, ArrowException) as exc:  # unwritable --out, unreadable or corrupt results files
         print(f"{PROG}: error: {type(exc).__name__}: {exc}", file=sys.stderr)
         return 2

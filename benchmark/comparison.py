@@ -161,7 +161,8 @@ def _as_stored(label: str, present: set[str], folders: Sequence[str]) -> str:
     A label that the solver's options do not explain is left as given (paired_test names it)."""
     if label in present:
         return label
-    prefix, _, spec = label.partition(":") if label.partition(":")[0] in folders else ("", "", label)
+    prefix = next((f for f in sorted(folders, key=len, reverse=True) if label.startswith(f + ":")), "")
+    spec = label[len(prefix) + 1 :] if prefix else label
     try:
         name, options = solvers.parse_spec(spec)
         canonical = compare.config_label(name, solvers.create(name, **options).options_json())

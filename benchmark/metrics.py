@@ -1,4 +1,4 @@
-"""Metrics of a trajectory, named as the results contract names them (README, "Results contract").
+"""Metrics of a trajectory, named as the results contract names them (docs/concepts.md).
 
 Everything is evaluated with the problem's own functions and the ground-truth parameters:
 

@@ -72,7 +72,7 @@ RESULT_COLUMNS = [
     "started_at",
     "error",
 ]
-"""The results contract: these names are public API (README, "Results contract"); readers rely on them."""
+"""The results contract: these names are public API (docs/concepts.md, "The results contract"); readers rely on them."""
 LATER_COLUMNS = ("mode_violations",)
 """Contract columns added in version 0.3.0: a folder written before has none, and reads (and
 resumes) with them missing, i.e. empty in its old rows."""

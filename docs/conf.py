@@ -24,7 +24,7 @@ extensions = [
     "sphinx.ext.viewcode",
 ]
 source_suffix = {".md": "markdown"}
-exclude_patterns = ["_build", "fast_mpc_scaling.md", "tutorials/README.md"]
+exclude_patterns = ["_build", "fast_mpc_scaling.md"]  # the scaling table is included by fast_mpc_results.md
 myst_enable_extensions = ["colon_fence", "dollarmath"]
 myst_heading_anchors = 3
 

@@ -154,3 +154,25 @@ def test_a_reader_that_leaves_early_is_not_an_error():
     stderr = proc.stderr.read().decode()
     assert proc.wait(timeout=120) == 0 and first.startswith(b"scenarios"), stderr
     assert "error" not in stderr.lower() and "Traceback" not in stderr, stderr
+
+
+def test_a_run_whose_reader_leaves_early_still_runs_and_stores_everything(tmp_path):
+    """``miocp-bench run --json | head -1``: the pipe closes after the first row; the other runs
+    still run and are stored, the report is written, and the exit code is the run's."""
+    import subprocess
+    import sys
+
+    args = ["run", "--scenario", "nsb_encounter", "--mode", "open_loop", "--solver", "logic", "--solver", "fixed"]
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "benchmark.cli", *args, "--json", "--out", str(tmp_path)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+    )
+    assert proc.stdout is not None and proc.stderr is not None
+    first = json.loads(proc.stdout.readline())
+    proc.stdout.close()  # what head -1 does after its line
+    stderr = proc.stderr.read().decode()
+    assert proc.wait(timeout=300) == 0, stderr
+    rows = load_results(tmp_path)
+    assert len(rows) == 3 and first["run_id"] in set(rows["run_id"])  # logic, fixed[mode=A], fixed[mode=B]
+    assert (tmp_path / "report.html").is_file() and "Traceback" not in stderr, stderr

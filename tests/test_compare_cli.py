@@ -185,3 +185,5 @@ def test_a_pair_label_is_read_as_the_solver_stores_its_options():
     assert _as_stored("sur", present, []) == "sur"
     assert _as_stored("no_such_solver[x=1]", present, []) == "no_such_solver[x=1]"
     assert _as_stored("bnb[no_such_option=1]", present, []) == "bnb[no_such_option=1]"
+    twin = {"1:results:bnb[time_limit_s=5.0]"}  # two folders named results are labelled 1:results, 2:results
+    assert _as_stored("1:results:bnb[time_limit_s=5]", twin, ["1:results", "2:results"]) == next(iter(twin))

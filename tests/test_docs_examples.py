@@ -10,8 +10,8 @@ fails the tests.
 - ``text``, ``console`` and ``pycon`` blocks show output or a session on a machine this one is
   not (a SLURM login node), and are not run; any other language fails the check.
 
-The README's problem example is also the example plugin's code, character for character, and
-builds the same problem as the installed plugin.
+The problem tutorial's example is also the example plugin's code, character for character, and
+builds the same problem as the installed plugin; every relative link of the pages leads to a file.
 """
 
 from __future__ import annotations
@@ -51,8 +51,13 @@ class Block:
         return f"{self.page.relative_to(ROOT)}:{self.line}"
 
 
+CODE_DIRECTIVES = ("{code-block}", "{code-cell}", "{sourcecode}", "{code}")
+"""MyST directives whose argument is the language of the code they hold."""
+
+
 def code_blocks(page: Path) -> list[Block]:
-    """The fenced blocks of a Markdown page, in order (MyST directives such as ``{toctree}`` are not code)."""
+    """The fenced blocks of a Markdown page, in order: ```lang blocks and the code directives
+    (```{code-block} python); other MyST directives (``{toctree}``, ``{include}``) are not code."""
     blocks, lines, i = [], page.read_text(encoding="utf-8").splitlines(), 0
     while i < len(lines):
         match = FENCE.match(lines[i])
@@ -65,10 +70,33 @@ def code_blocks(page: Path) -> list[Block]:
             body.append(lines[i])
             i += 1
         lang = match.group("lang")
+        if lang in CODE_DIRECTIVES:
+            words = lines[start].split()
+            lang = words[1] if len(words) > 1 else ""
+            body = [line for line in body if not line.lstrip().startswith(":")]  # the directive's options
         if not lang.startswith("{"):
             blocks.append(Block(page, lang, textwrap.dedent("\n".join(body)) + "\n", start + 2))
         i += 1
     return blocks
+
+
+def _shell_lines(block: Block) -> list[tuple[int, str]]:
+    """(offset, line) of a shell block, lines continued with a backslash joined; in a ``console``
+    block only the commands (after a ``$`` prompt), not their output."""
+    lines, pending, first = [], "", 0
+    for offset, line in enumerate(block.code.splitlines()):
+        if block.lang == "console":
+            if not pending and not line.startswith("$ "):
+                continue
+            line = line[2:] if not pending else line
+        if not pending:
+            first = offset
+        if line.rstrip().endswith("\\"):
+            pending += line.rstrip()[:-1] + " "
+            continue
+        lines.append((first, pending + line))
+        pending = ""
+    return lines
 
 
 def _pages_with(lang: str) -> list[Path]:
@@ -83,7 +111,7 @@ def cli_commands(block: Block) -> list[tuple[int, list[str]]]:
     """The ``miocp-bench`` commands of a shell block, also those after ``&&``, ``;`` or ``|``:
     (line, arguments after the program name)."""
     commands = []
-    for offset, raw in enumerate(block.code.splitlines()):
+    for offset, raw in _shell_lines(block):
         lexer = shlex.shlex(raw, posix=True, punctuation_chars=True)
         lexer.whitespace_split, lexer.commenters = True, "#"
         command: list[str] = []
@@ -113,10 +141,11 @@ def test_python_examples_run(page, tmp_path, monkeypatch):
             raise AssertionError(f"the example at {block.where} fails: {type(exc).__name__}: {exc}") from exc
 
 
-@pytest.mark.parametrize("page", _pages_with("bash"), ids=_id)
+@pytest.mark.parametrize("page", sorted(set(_pages_with("bash") + _pages_with("console"))), ids=_id)
 def test_cli_examples_parse(page):
     parser = _parser()
-    commands = [(line, args) for b in code_blocks(page) if b.lang == "bash" for line, args in cli_commands(b)]
+    shell = ("bash", "console")
+    commands = [(line, args) for b in code_blocks(page) if b.lang in shell for line, args in cli_commands(b)]
     for line, args in commands:
         try:
             parser.parse_args(args)
@@ -178,3 +207,27 @@ def test_the_problem_example_is_the_example_package_and_builds_its_problem():
     installed = formulations.build("switched_double_integrator", v_max_mps=0.5)
     for a, b in zip(fingerprint(mine), fingerprint(installed), strict=True):
         np.testing.assert_array_equal(a, b)
+
+
+@pytest.mark.parametrize("page", PAGES, ids=_id)
+def test_relative_links_lead_to_files(page):
+    text = page.read_text(encoding="utf-8")
+    targets = [m.group(1) for m in re.finditer(r"\]\(([^)#\s]+)(?:#[^)]*)?\)", text)]
+    missing = [t for t in targets if "://" not in t and not (page.parent / t).exists()]
+    assert not missing, f"{page.relative_to(ROOT)} links to missing files: {missing}"
+
+
+def test_shell_commands_are_read_across_continuations_and_prompts(tmp_path):
+    """A command continued with a backslash is one command; in a console block only the lines
+    after a ``$`` prompt are commands, and a code-block directive's language is its argument."""
+    page = tmp_path / "shell.md"
+    page.write_text(
+        "```bash\nmiocp-bench run --scenario nsb_static \\\n  --no-such-flag\n```\n\n"
+        "```console\n$ miocp-bench show sur\nsolver sur: relaxed NLP ...\n```\n\n"
+        "```{code-block} python\n:caption: a directive\nx = 1\n```\n",
+        encoding="utf-8",
+    )
+    bash, console, directive = code_blocks(page)
+    assert cli_commands(bash) == [(2, ["run", "--scenario", "nsb_static", "--no-such-flag"])]
+    assert cli_commands(console) == [(7, ["show", "sur"])]
+    assert (directive.lang, directive.code) == ("python", "x = 1\n")

@@ -52,6 +52,9 @@ def test_all_groups_at_once_equal_one_group_at_a_time(plan):
 def test_non_finite_plans_are_refused():
     with pytest.raises(ValueError, match="finite"):
         sur_groups(np.array([[np.nan, 1.0]]), np.array([0]), 0.1)
+    for dt in (np.nan, 0.0, -0.1, np.inf):  # a bad interval length is refused, not hidden in eta
+        with pytest.raises(ValueError, match="dt"):
+            sur_groups(np.array([[0.5, 0.5]]), np.array([0]), dt)
 
 
 def test_a_group_without_weight_on_an_interval_is_refused_like_sur_refuses_it():

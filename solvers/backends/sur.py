@@ -7,7 +7,7 @@ time; every sample only evaluates it.
 Two presets (``preset=``; options you give explicitly win over the preset's):
 
 - ``fast`` (the default): one NLP per robot when no global task couples them (Remark 2), fatrop,
-  warm start shifted one interval (primal and dual, small initial barrier), dynamically
+  warm start shifted one interval (the primal; for Ipopt the multipliers too; small initial barrier), dynamically
   consistent cold start, cold race on hard samples, NLP functions compiled to C when small
   enough (``jit=auto``, cached on disk); see :mod:`solvers.mpc.fast_mpc` and docs/fast_mpc.md for
   what each buys.

@@ -144,6 +144,8 @@ def sur_groups(w_rel: np.ndarray, starts: np.ndarray, dt: float) -> tuple[np.nda
     a = np.asarray(w_rel, dtype=float)
     if a.ndim != 2:
         raise ValueError(f"w_rel must be a finite (N, n_w) array, got shape {a.shape}")
+    if not (np.isfinite(dt) and dt > 0):
+        raise ValueError(f"dt must be finite and positive, got {dt!r}")
     bounds = np.append(np.asarray(starts, dtype=np.int64), a.shape[1])
     if bounds.size > 1 and np.diff(bounds).max() < _SEQUENTIAL_SUM_MAX:
         w = np.zeros(a.shape)

@@ -411,11 +411,11 @@ def _csv_header(path: Path) -> list[str] | None:
         return None
 
 
-def _append_csv_line(path: Path, row: pd.DataFrame) -> bool:
+def _append_csv_line(path: Path, row: pd.DataFrame, header: list[str] | None) -> bool:
     """Append one normalised row to results.csv as one write() on an append-only file (whole or
-    not at all for a killed writer), if the file's header has the row's columns; False (nothing
+    not at all for a killed writer), if the file's ``header`` has the row's columns; False (nothing
     appended) when it has not, or when the write came out short (its file is then cut back)."""
-    if _csv_header(path) != list(row.columns):
+    if header != list(row.columns):
         return False
     line = row.to_csv(index=False, header=False).encode("utf-8")
     fd = os.open(path, os.O_WRONLY | os.O_APPEND)
@@ -454,6 +454,8 @@ class ResultsStore:
         """Whether ``_rows`` is already :func:`normalise`'d (after the first append)."""
         self.missing_trajectories = found.missing_trajectories
         self.trajectory_dir = self.directory / "trajectories"
+        self._csv_columns: list[str] | None = None
+        """The header of results.csv as this store last wrote it (None: read it from the file)."""
         sweep_temporary_files(self.directory)
         if len(self._rows) and found.csv != "same":
             rows = self.rows
@@ -506,9 +508,10 @@ class ResultsStore:
         rows = new if kept.empty else pd.concat([kept, new], ignore_index=True)  # two normalised: normalised
         _atomic_write(self.directory / "results.parquet", lambda p: rows.to_parquet(p, index=False))
         csv = self.directory / "results.csv"
-        if replaced or kept.empty or not _append_csv_line(csv, new):
+        header = self._csv_columns if self._csv_columns is not None else _csv_header(csv)
+        if replaced or kept.empty or not _append_csv_line(csv, new, header):
             _atomic_write(csv, lambda p: rows.to_csv(p, index=False))
-        self._rows, self._normalised = rows, True
+        self._rows, self._normalised, self._csv_columns = rows, True, list(rows.columns)
 
     def trajectory(self, run_id: str) -> pd.DataFrame:
         """The stored trajectory of one run."""

@@ -16,6 +16,7 @@ builds the same problem as the installed plugin; every relative link of the page
 
 from __future__ import annotations
 
+import functools
 import re
 import shlex
 import sys
@@ -55,7 +56,8 @@ CODE_DIRECTIVES = ("{code-block}", "{code-cell}", "{sourcecode}", "{code}")
 """MyST directives whose argument is the language of the code they hold."""
 
 
-def code_blocks(page: Path) -> list[Block]:
+@functools.cache
+def code_blocks(page: Path) -> tuple[Block, ...]:
     """The fenced blocks of a Markdown page, in order: ```lang blocks and the code directives
     (```{code-block} python); other MyST directives (``{toctree}``, ``{include}``) are not code."""
     blocks, lines, i = [], page.read_text(encoding="utf-8").splitlines(), 0
@@ -77,7 +79,7 @@ def code_blocks(page: Path) -> list[Block]:
         if not lang.startswith("{"):
             blocks.append(Block(page, lang, textwrap.dedent("\n".join(body)) + "\n", start + 2))
         i += 1
-    return blocks
+    return tuple(blocks)
 
 
 def _shell_lines(block: Block) -> list[tuple[int, str]]:

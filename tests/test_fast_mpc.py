@@ -252,6 +252,36 @@ def test_rollout_guess_satisfies_the_dynamics():
     assert np.abs(g[nlp.idx_g["init"]]).max() == 0.0
 
 
+def test_simulated_warm_start_keeps_the_plan_and_satisfies_the_dynamics_from_the_measured_state():
+    """``warm_start=simulate``: the shifted solution's modes and controls kept, its states simulated
+    from the measured state (the dynamics rows hold), its slacks raised where they became too small."""
+    problem = formulations.build("nsb_static")
+    nlp = RelaxedNlp(problem, solver="ipopt")
+    p = problem.environment.measure(4.3, NEAR_OBSTACLE_X, {})
+    last = nlp.solve(NEAR_OBSTACLE_X, 4.3, p, guess=nlp.rollout_guess(NEAR_OBSTACLE_X, 4.3, p))
+    measured = NEAR_OBSTACLE_X + 0.05  # the plant applied rounded modes: off the prediction
+    shifted = nlp.shift(last.primal)
+    guess = nlp.simulate(shifted.copy(), measured, 4.35, p)
+    for idx in (nlp.idx_w, nlp.idx_u):
+        np.testing.assert_array_equal(guess[idx], shifted[idx])
+    assert (guess[nlp.idx_s] >= shifted[nlp.idx_s]).all()
+    g = np.asarray(
+        ca.Function("g", [nlp.expressions["x"], nlp.expressions["p"]], [nlp.expressions["g"]])(
+            guess, nlp.parameters(measured, 4.35, p)
+        )
+    ).ravel()
+    assert np.abs(g[nlp.idx_g["dyn"]]).max() < 1e-12
+    assert np.abs(g[nlp.idx_g["init"]]).max() == 0.0
+    assert (g[nlp.idx_g["soft"]] >= -1e-12).all()
+    shifted[nlp.idx_x[0]] = measured  # what warm_start=shift starts from: dynamics broken at interval 0
+    g_shift = np.asarray(
+        ca.Function("g", [nlp.expressions["x"], nlp.expressions["p"]], [nlp.expressions["g"]])(
+            shifted, nlp.parameters(measured, 4.35, p)
+        )
+    ).ravel()
+    assert np.abs(g_shift[nlp.idx_g["dyn"]]).max() > 1e-3
+
+
 # --------------------------------------------------------------------------- statuses and options
 def test_fatrop_statuses_read_like_ipopts():
     limited = solvers.get("sur")(max_iter=1).compile(formulations.build("nsb_static"))
@@ -279,7 +309,7 @@ def test_presets_fill_only_the_options_not_given():
     assert json.loads(mixed.options_json()) == {"preset": "paper", "nlp": "fatrop", "warm_start": "shift"}
     assert json.loads(solvers.get("sur")(rti=True).options_json()) == {"rti": True}
     fast = solvers.get("sur")()
-    assert (fast.options.nlp, fast.options.decompose, fast.options.warm_start) == ("auto", True, "shift")
+    assert (fast.options.nlp, fast.options.decompose, fast.options.warm_start) == ("auto", True, "auto")
     assert fast.options_json() == "{}"
     with pytest.raises(SolverError, match="preset"):
         solvers.get("sur")(preset="turbo")

@@ -4,6 +4,8 @@ clearly the better one on the paper's separable robots)."""
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import pytest
 
@@ -11,6 +13,7 @@ import formulations
 import solvers
 from benchmark.simulate import closed_loop
 from solvers.mpc.nlp_choice import AUTO_FATROP_BUDGET, IPOPT_MARGIN, Trial, clearly_fatrop, decide
+from tests_helpers import toy_problem
 
 
 def trial(solver, iterations, times_ms, samples=100, stalled=""):
@@ -92,3 +95,36 @@ def test_auto_keeps_fatrop_on_the_papers_robots_measured_once_for_every_agent():
     assert compiled.nlp_choice.startswith("fatrop: ")
     choices = [part.choice for part in compiled.mpc.parts]
     assert choices[1:] == ["robot1's measured choice, for every agent"] * 2
+
+
+# --------------------------------------------------------------------------- warm_start=auto
+def test_auto_warm_start_keeps_the_shift_where_simulating_the_plan_misses_its_terminal_constraint():
+    """Fuller's problem must end at its target: the plan simulated from the measured state misses
+    it, and its warm-started solves take more iterations than the shifted plan's; the warm-up sees
+    that and keeps ``shift``. The soft variant (a terminal cost instead) does not."""
+    hard = solvers.create("sur").compile(formulations.build("fuller"))
+    assert hard.warm_start == "shift" and hard.warm_start_choice.startswith("shift: ")
+    counts = [int(i) for i in re.findall(r"\d+", hard.warm_start_choice.split("(", 1)[1])]
+    simulate, shift = counts[:5], counts[5:]
+    assert sum(shift) < sum(simulate)
+    soft = solvers.create("sur").compile(formulations.build("fuller_soft"))
+    assert soft.warm_start == "simulate" and soft.warm_start_choice.startswith("simulate: ")
+
+
+def test_auto_warm_start_is_measured_on_the_first_robot_recorded_and_used_for_every_robot():
+    problem = formulations.build("nsb_static", t_final_s=0.25)
+    compiled = solvers.create("sur").compile(problem)
+    assert compiled.warm_start == "simulate"
+    assert {part.settings.warm_start for part in compiled.mpc.parts} == {"simulate"}
+    assert [part.warm_choice for part in compiled.mpc.parts][1:] == ["robot1's measured choice, for every agent"] * 2
+    frame = closed_loop(problem, compiled).to_frame(problem)
+    assert set(frame["solver_warm_start"].iloc[:-1]) == {"simulate"}
+    assert frame["solver_warm_start_choice"].iloc[0] == compiled.warm_start_choice
+    given = solvers.create("sur", warm_start="shift").compile(problem)  # given: no warm-up, no column
+    assert given.warm_start == "shift" and given.warm_start_choice == ""
+    assert "solver_warm_start" not in closed_loop(problem, given).to_frame(problem)
+
+
+def test_auto_warm_start_keeps_the_shift_when_the_cold_solve_fails():
+    compiled = solvers.create("sur").compile(toy_problem(hard_lower=2.0))  # infeasible
+    assert compiled.warm_start == "shift" and "did not converge" in compiled.warm_start_choice

@@ -32,6 +32,7 @@ def test_show_a_library_scenario_gives_modes_constraints_agents_and_references()
     assert "robot1: A (obstacle avoidance > motion), B (motion > obstacle avoidance)" in paper
     assert "separable: one NLP per agent" in paper and "soft path, slack weight 100.0" in paper
     assert "rule supervisor (logic): yes" in paper and "one NLP per agent (3), nlp = fatrop" in paper
+    assert "warm_start = simulate: its warm-started solves took no more iterations" in paper
 
 
 def test_show_a_solver_lists_typed_options_with_defaults_and_help():

@@ -68,20 +68,21 @@ def test_closed_loop_applies_first_modes_and_records_every_sample():
 
 
 def test_warm_starts_agree_near_an_obstacle_and_shift_saves_iterations():
-    """From t = 4.1 s, just before robot 1 senses its obstacle, the three warm starts give the same
-    closed loop; shifting the last solution needs fewer NLP iterations than a cold start."""
+    """From t = 4.1 s, just before robot 1 senses its obstacle, the warm starts give the same
+    closed loop; shifting the last solution needs fewer NLP iterations than a cold start, and
+    simulating its states from the measured state fewer still."""
     refs = np.array([[1.0, 1.0], [-4.0, 1.0], [1.0, -4.0]]) + 1.9 * 4.1
     problem = formulations.build("nsb_static", t_final_s=0.6).with_changes(x0=(refs - 0.15).reshape(-1))
     runs, iterations = {}, {}
-    for ws in ("shift", "previous", "none"):
+    for ws in ("shift", "simulate", "previous", "none"):
         compiled = solvers.get("sur")(warm_start=ws).compile(problem)
         runs[ws] = closed_loop(problem, compiled, t0_s=4.1)
         iterations[ws] = sum(step["nlp_iterations"] for step in runs[ws].extra["steps"][1:])  # the first is cold
     assert (runs["shift"].p[:, 4] == 1).any()  # the obstacle is sensed during the run
-    for ws in ("previous", "none"):
+    for ws in ("simulate", "previous", "none"):
         np.testing.assert_allclose(runs[ws].x, runs["shift"].x, atol=1e-5)
         np.testing.assert_array_equal(runs[ws].w, runs["shift"].w)
-    assert iterations["shift"] < iterations["none"]
+    assert iterations["simulate"] < iterations["shift"] < iterations["none"]
 
 
 def test_predicted_motion_matches_the_closed_form_and_rk4_beats_euler():
@@ -210,3 +211,17 @@ def test_an_infeasible_open_loop_problem_is_an_infeasible_row_not_an_error():
     row, frame = run(Case("toy", "bnb", {}, "open_loop"), problem)
     assert row["status"] == "infeasible" and frame is None
     assert "no plan" in row["error"] and row["compile_s"] > 0
+
+
+def test_cia_takes_every_warm_start_of_its_relaxed_nlp_and_applies_the_same_plan():
+    """``cia``'s relaxed NLP is warm-started like ``sur``'s (``simulate``: the shifted solution with
+    its states simulated from the measured state); on the convex toy problem every warm start
+    reaches the same relaxed optimum, so the closed loops apply the same modes."""
+    problem = toy_problem()
+    runs = {
+        ws: closed_loop(problem, solvers.get("cia")(warm_start=ws).compile(problem)) for ws in ("shift", "simulate")
+    }
+    assert all(set(run.step_status) == {"ok"} for run in runs.values())
+    np.testing.assert_array_equal(runs["simulate"].w, runs["shift"].w)
+    with pytest.raises(solvers.SolverError, match="warm_start"):
+        solvers.get("cia")(warm_start="auto")  # auto is sur's: cia has no warm-up to measure it

@@ -9,6 +9,7 @@ same NLP through :class:`solvers.mpc.fast_mpc.MpcNlp` (per agent, warm-started f
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import ClassVar
 
 import numpy as np
 
@@ -29,16 +30,21 @@ class RelaxedNlpOptions(DiscretisationOptions, IpoptOptions, TimeLimitOptions):
 
     integrator: euler (the paper) or rk4, and substeps per interval; none means the
     problem's own discretisation. warm_start: ``shift`` the last
-    solution one interval ahead, reuse it unshifted (``previous``), or cold-start (``none``).
+    solution one interval ahead, also simulate its states from the measured state (``simulate``:
+    :meth:`~solvers.transcription.nlp.RelaxedNlp.simulate`), reuse it unshifted (``previous``),
+    or cold-start (``none``).
     max_iter, tol and time_limit_s (Ipopt's max_wall_time, per solve) are Ipopt's; a solve that
     reaches the time limit has status ``timeout``.
     """
 
-    warm_start: str = "shift"  # shift the last solution one interval, reuse it (previous), or none
+    warm_start: str = "shift"  # shift the last solution one interval (simulate: and re-simulate), previous, or none
+    WARM_STARTS: ClassVar[tuple[str, ...]] = tuple(w for w in WARM_STARTS if w != "auto")
+    """The accepted warm starts (``sur`` adds ``auto``)."""
 
     def __post_init__(self) -> None:
-        if self.warm_start not in WARM_STARTS:
-            raise ValueError(f"warm_start must be one of {', '.join(WARM_STARTS)}, got {self.warm_start!r}")
+        allowed = self.WARM_STARTS
+        if self.warm_start not in allowed:
+            raise ValueError(f"warm_start must be one of {', '.join(allowed)}, got {self.warm_start!r}")
         super().__post_init__()
 
 
@@ -86,18 +92,25 @@ class RelaxedNlpCompiled(Compiled):
     def reset(self) -> None:
         self._primal = None
 
-    def _guess(self, x0: np.ndarray) -> np.ndarray | None:
+    def _guess(self, x0: np.ndarray, t0_s: float, p: np.ndarray) -> np.ndarray | None:
         """The warm start of the next solve from x0, by :class:`RelaxedNlpOptions`' ``warm_start``
         (shift for options without one)."""
         warm_start = self.options.warm_start if isinstance(self.options, RelaxedNlpOptions) else "shift"
         if self._primal is None or warm_start == "none":
             return None
-        guess = self.nlp.shift(self._primal) if warm_start == "shift" else self._primal.copy()
+        if warm_start == "previous":
+            guess = self._primal.copy()
+            guess[self.nlp.idx_x[0]] = x0
+            return guess
+        guess = self.nlp.shift(self._primal)
+        if warm_start == "simulate":
+            return self.nlp.simulate(guess, x0, t0_s, p)
         guess[self.nlp.idx_x[0]] = x0
         return guess
 
     def solve_relaxed(self, x0: np.ndarray, t0_s: float, p: np.ndarray) -> NlpResult:
-        res = self.nlp.solve(x0, t0_s, p, guess=self._guess(x0))
+        x0, p = self.problem.check_state(x0, "x0"), self.problem.check_params(p, "p")  # before the guess uses them
+        res = self.nlp.solve(x0, t0_s, p, guess=self._guess(x0, t0_s, p))
         if np.isfinite(res.primal).all():
             self._primal = res.primal
         return res

@@ -7,7 +7,9 @@ time; every sample only evaluates it.
 Two presets (``preset=``; options you give explicitly win over the preset's):
 
 - ``fast`` (the default): one NLP per robot when no global task couples them (Remark 2), fatrop,
-  warm start shifted one interval (the primal; for Ipopt the multipliers too; small initial barrier), dynamically
+  warm start shifted one interval (the primal, its states simulated from the measured state
+  where a compile-time warm-up shows that this saves iterations; for Ipopt the multipliers
+  too; small initial barrier), dynamically
   consistent cold start, cold race on hard samples, NLP functions compiled to C when small
   enough (``jit=auto``, cached on disk); see :mod:`solvers.mpc.fast_mpc` and docs/fast_mpc.md for
   what each buys.
@@ -24,14 +26,14 @@ import dataclasses
 import json
 import os
 from dataclasses import dataclass, fields
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 
 from formulations.problem import Problem
 
 from ..base import Capabilities, Compiled, Solution, Solver, SolverError, available_cores
-from ..mpc.fast_mpc import MpcNlp, NlpSettings, part_settings
+from ..mpc.fast_mpc import WARM_STARTS, MpcNlp, NlpSettings, part_settings
 from ..transcription.jit import jit_mode
 from ..transcription.nlp import RelaxedNlp
 from .relaxed import RelaxedNlpOptions, round_plan
@@ -47,6 +49,10 @@ class SurOptions(RelaxedNlpOptions):
     - nlp: ``auto`` (fatrop, or Ipopt where fatrop stalls at x0: see
       :func:`~solvers.mpc.nlp_choice.decide`), ``fatrop`` or ``ipopt``; decompose: one NLP
       per agent when the problem separates;
+    - warm_start: ``auto`` (default: ``simulate`` unless ``shift``'s warm-started solves take fewer
+      iterations in a warm-up at compile time, :func:`~solvers.mpc.nlp_choice.choose_warm_start`),
+      ``simulate`` (the last solution shifted, its states simulated from the measured state),
+      ``shift``, ``previous`` (unshifted, the paper's) or ``none``;
     - mu_init: initial barrier of warm-started solves (0: the solver's default, primal-only warm start);
     - warm_tol: tolerance of warm-started solves (0: tol; cold and open-loop solves meet tol);
     - cold_race_iter: a warm-started solve not converged within this many iterations is stopped
@@ -65,6 +71,8 @@ class SurOptions(RelaxedNlpOptions):
     preset: str = "fast"  # fast, or paper (the paper-faithful baseline); sets the options you do not give
     nlp: str = "auto"  # auto (fatrop, Ipopt where fatrop stalls), fatrop or ipopt
     decompose: bool = True  # one NLP per agent when the problem separates
+    warm_start: str = "auto"  # simulate or shift, measured at compile time; shift, simulate, previous or none
+    WARM_STARTS: ClassVar[tuple[str, ...]] = WARM_STARTS
     mu_init: float = 1e-6  # initial barrier of warm-started solves (0: the solver's default)
     warm_tol: float = 1e-5  # tolerance of warm-started solves (0: tol)
     cold_race_iter: int = 15  # a warm solve not converged in this many iterations races a cold start (0: never)
@@ -159,6 +167,7 @@ class SurCompiled(Compiled):
             workers=worker_count(options.workers, problem),
         )
         self._choice = self.nlp_choice
+        self._warm = (self.warm_start, self.warm_start_choice)
         round_plan(problem, np.ones((problem.n_intervals, problem.nw)))  # SUR's compiled kernel loads now
 
     def _rti_part(self, problem: Problem, settings: NlpSettings):
@@ -183,6 +192,16 @@ class SurCompiled(Compiled):
         return "+".join(dict.fromkeys(part_settings(part).solver for part in self.mpc.parts))
 
     @property
+    def warm_start(self) -> str:
+        """The warm start the parts use (``warm_start=auto`` resolved)."""
+        return part_settings(self.mpc.parts[0]).warm_start
+
+    @property
+    def warm_start_choice(self) -> str:
+        """Why ``warm_start=auto`` chose what it chose ("" when the warm start was given)."""
+        return getattr(getattr(self.mpc.parts[0], "converged", self.mpc.parts[0]), "warm_choice", "")
+
+    @property
     def nlp_choice(self) -> str:
         """Why ``nlp=auto`` chose what it chose ("" when the NLP solver was given)."""
         return getattr(getattr(self.mpc.parts[0], "converged", self.mpc.parts[0]), "choice", "")
@@ -193,6 +212,8 @@ class SurCompiled(Compiled):
         extra = {"nlp_iterations": res.iterations, "nlp": solver, "workers": self.mpc.workers}
         if self._choice:
             extra["nlp_choice"] = self._choice
+        if self._warm[1]:
+            extra["warm_start"], extra["warm_start_choice"] = self._warm
         if not np.isfinite(res.w).all():
             return Solution(
                 "error",
@@ -254,7 +275,8 @@ class SurSolver(Solver):
     @classmethod
     def explain_defaults(cls, problem: Problem) -> str:
         """How the default options solve ``problem`` (``miocp-bench show``): one NLP per agent or
-        centralized, and which NLP solver ``nlp=auto`` measures for it, and why. The NLP functions
+        centralized, which NLP solver ``nlp=auto`` and which warm start ``warm_start=auto`` measure
+        for it, and why. The NLP functions
         stay interpreted here (the choice is measured interpreted anyway)."""
         if problem.nu:
             return "declines it (continuous controls: use cia)"
@@ -265,7 +287,9 @@ class SurSolver(Solver):
             if mpc.decomposed
             else f"one NLP for the whole problem ({mpc.centralized_reason})"
         )
-        return f"{layout}, nlp = {compiled.nlp_solver}; {compiled.nlp_choice}"
+        why = compiled.warm_start_choice.split(": ", 1)[-1]
+        warm = f"; warm_start = {compiled.warm_start}: {why}" if compiled.warm_start_choice else ""
+        return f"{layout}, nlp = {compiled.nlp_solver}; {compiled.nlp_choice}{warm}"
 
     def compile(self, problem: Problem) -> Compiled:
         if problem.nu:

@@ -8,7 +8,10 @@ What makes a sample cheap, each a setting of :class:`NlpSettings` (measured in d
   instead of waiting for the one that is not. Otherwise one centralized NLP.
 - **Warm start**: the last solution shifted one interval ahead, primal and dual
   (``warm_start=shift``; CasADi's fatrop interface takes the primal only and estimates the
-  multipliers itself, so fatrop is given none), and the interior-point method restarted close to the central path
+  multipliers itself, so fatrop is given none), its states simulated from the measured state
+  (``simulate``: the dynamics hold at the first iterate; ``auto`` measures which of the two
+  needs fewer iterations at compile time, :func:`~solvers.mpc.nlp_choice.choose_warm_start`),
+  and the interior-point method restarted close to the central path
   (a small initial barrier ``mu_init``, solution pushed only 1e-8 into the bounds), converged to
   ``warm_tol`` (the next sample refines it). The paper restarts from the unshifted primal
   (``previous``) with the solver's defaults.
@@ -44,11 +47,11 @@ from ..options import DiscretisationOptions, IpoptOptions, TimeLimitOptions
 from ..transcription import jit as jit_c
 from ..transcription.jit import jit_mode
 from ..transcription.nlp import NlpResult, RelaxedNlp
-from .nlp_choice import Trial, clearly_fatrop, decide, run_trial
+from .nlp_choice import Trial, choose_warm_start, clearly_fatrop, decide, run_trial
 from .parallel import PartPool, solve_parts
 
 NLP_SOLVERS = ("auto", "ipopt", "fatrop")
-WARM_STARTS = ("shift", "previous", "none")
+WARM_STARTS = ("auto", "shift", "simulate", "previous", "none")
 COLD_STARTS = ("rollout", "hold")
 WARM_BOUND_PUSH = 1e-8
 """How far (relative and absolute) a warm start is pushed into its bounds: Ipopt's and fatrop's
@@ -155,13 +158,18 @@ class WarmStartedNlp:
         """True once :meth:`use_libraries` loaded the solvers from compiled C."""
         self.choice = ""
         """Which NLP solver ``nlp=auto`` chose, and why (empty unless auto; :mod:`solvers.mpc.nlp_choice`)."""
+        self.warm_choice = ""
+        """Which warm start ``warm_start=auto`` chose, and why (empty unless auto)."""
         self._library, self._made, self._by_start, self._last = None, {}, {}, None
-        if settings.cold_start == "rollout":
+        if settings.cold_start == "rollout" or settings.warm_start in ("auto", "simulate"):
             self.nlp.build_rollout()  # here, not in the first sample
         if settings.solver == "auto":
             solver, self.choice = self._choose(settings)
             settings = replace(settings, solver=solver)
         try:
+            if settings.warm_start == "auto":  # on the chosen solver
+                warm_start, self.warm_choice = choose_warm_start(self, settings)
+                settings = replace(settings, warm_start=warm_start)
             self.use_settings(settings)
         except RuntimeError:  # fatrop's structure detection refuses a row coupling two stages
             if settings.solver != "fatrop":
@@ -172,7 +180,10 @@ class WarmStartedNlp:
             ) from None
 
     def _choose(self, settings: NlpSettings) -> tuple[str, str]:
-        """``nlp=auto``: both solvers' measured warm-ups, then :func:`solvers.mpc.nlp_choice.decide`."""
+        """``nlp=auto``: both solvers' measured warm-ups, then :func:`solvers.mpc.nlp_choice.decide`
+        (with ``warm_start=auto``, on shifted warm starts; the warm start is chosen afterwards)."""
+        if settings.warm_start == "auto":
+            settings = replace(settings, warm_start="shift")
         try:
             fatrop = run_trial(self, replace(settings, solver="fatrop"))
         except RuntimeError:  # fatrop's structure detection
@@ -313,9 +324,12 @@ class WarmStartedNlp:
         """From ``last`` (shifted one interval unless ``shift`` is False), with the warm solver."""
         nlp, settings = self.nlp, self.settings
         nlp.solver = solver or self.warm
-        shift = settings.warm_start == "shift" if shift is None else shift
+        shift = settings.warm_start in ("simulate", "shift") if shift is None else shift
         guess = nlp.shift(last.primal) if shift else last.primal.copy()
-        guess[nlp.idx_x[0]] = x0
+        if shift and settings.warm_start == "simulate":
+            nlp.simulate(guess, x0, t0_s, p)
+        else:
+            guess[nlp.idx_x[0]] = x0
         lam_x = lam_g = None
         if settings.pass_duals:
             lam_x, lam_g = nlp.shift_duals(last.lam_x, last.lam_g) if shift else (last.lam_x, last.lam_g)
@@ -331,6 +345,7 @@ class SharedShapeNlp:
         self.base, self.problem = base, problem
         self._last: NlpResult | None = None
         self._choice: str | None = None
+        self._warm_choice: str | None = None
 
     @property
     def nlp(self) -> RelaxedNlp:
@@ -352,6 +367,15 @@ class SharedShapeNlp:
     @choice.setter
     def choice(self, value: str) -> None:
         self._choice = value
+
+    @property
+    def warm_choice(self) -> str:
+        """Why the warm start is the one it is: the base's, unless said otherwise."""
+        return self.base.warm_choice if self._warm_choice is None else self._warm_choice
+
+    @warm_choice.setter
+    def warm_choice(self, value: str) -> None:
+        self._warm_choice = value
 
     def solve(self, x0: np.ndarray, t0_s: float, p: np.ndarray) -> NlpResult:
         """The base's solve from this agent's warm start (the base's own is put back afterwards)."""
@@ -439,9 +463,12 @@ class MpcNlp:
             self.centralized_reason = reason or ("" if subs is not None and len(subs) > 1 else "a single agent")
         problems = [s.problem for s in self.subproblems] if self.subproblems else [problem]
         self.parts = [make(problems[0], settings)]
-        if settings.solver == "auto" and len(problems) > 1:  # measured on the first agent, used for all
-            first = part_settings(self.parts[0])
-            settings = replace(settings, solver=first.solver)
+        first = part_settings(self.parts[0])
+        measured = {
+            name: getattr(first, name) for name in ("solver", "warm_start") if getattr(settings, name) == "auto"
+        }
+        if measured and len(problems) > 1:  # measured on the first agent, used for all
+            settings = replace(settings, **measured)
             note = f"{self.subproblems[0].agent.name}'s measured choice, for every agent"
         shapes = [s.shape for s in self.subproblems] if self.subproblems else [-1]
         bases = {shapes[0]: self.parts[0]} if share and part_factory is None and shapes[0] >= 0 else {}
@@ -452,9 +479,10 @@ class MpcNlp:
             self.parts.append(make(pr, settings))
             if share and part_factory is None and shape >= 0:
                 bases[shape] = self.parts[-1]
-        if len(self.parts) > 1 and getattr(getattr(self.parts[0], "converged", self.parts[0]), "choice", ""):
-            for part in self.parts[1:]:
-                getattr(part, "converged", part).choice = note
+        for name in ("choice", "warm_choice"):
+            if len(self.parts) > 1 and getattr(getattr(self.parts[0], "converged", self.parts[0]), name, ""):
+                for part in self.parts[1:]:
+                    setattr(getattr(part, "converged", part), name, note)
         self.jit_note = self._compile_to_c(settings.jit)
         """Why the NLP functions run interpreted ("" when compiled to C)."""
         for part in self.parts:

@@ -37,7 +37,7 @@ and shown by ``miocp-bench show``.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -104,6 +104,52 @@ def _disturbed_state(part: WarmStartedNlp, res: NlpResult, t_s: float, p: np.nda
     for sl in pr.group_slices:
         w[sl.start + int(np.argmax(res.w[0, sl]))] = 1.0
     return part.nlp.step(res.x[0], w, res.u[0], p, t_s)[0]
+
+
+def _warm_iterations(part: WarmStartedNlp, cold: NlpResult, p: np.ndarray) -> list[int]:
+    """The iterations of the warm-up's warm-started solves after ``cold`` (each from the disturbed
+    state of the last, as :func:`run_trial` does), with ``part``'s current settings."""
+    dt_s, res, iterations = part.nlp.problem.dt_s, cold, []
+    for k in range(1, WARMUP_SAMPLES + 1):
+        x = _disturbed_state(part, res, (k - 1) * dt_s, p)
+        res = part.solve_warm(x, k * dt_s, p, res)
+        if not np.isfinite(res.primal).all():  # counts as the iteration limit for this and every later sample
+            return iterations + [part.settings.max_iter] * (WARMUP_SAMPLES + 1 - k)
+        iterations.append(res.iterations)
+    return iterations
+
+
+def choose_warm_start(part: WarmStartedNlp, settings: NlpSettings) -> tuple[str, str]:
+    """``warm_start=auto``: ``simulate`` or ``shift``, and why, for ``settings.solver`` on ``part``.
+
+    Both warm starts run the warm-up's warm-started solves (:func:`run_trial`'s, from one cold
+    solve at x0); ``shift`` is chosen when its solves took fewer iterations in all, else
+    ``simulate`` (ties included: from x0 the paper's robots converge in one iteration either way,
+    and their hard samples, an obstacle coming into view, come later; there the simulated start
+    saves iterations). When the cold solve does not converge there is nothing to compare: ``shift``.
+    Iterations, not times: the choice is the same on every run. Measured on the
+    library (docs/fast_mpc.md): the simulated start is faster on the NSB problems and the double
+    tank, slower where the plan must meet terminal constraints (Fuller's problem: the plan simulated
+    from the measured state misses its end point) or the shifted plan is already optimal to within
+    a step (Lotka-Volterra); the warm-up sees both."""
+    pr = part.nlp.problem
+    x0, p = pr.x0.copy(), pr.p_default
+    part.use_settings(replace(settings, warm_start="shift"))
+    cold = part.solve_cold(x0, 0.0, p)
+    if cold.status != "ok" or not np.isfinite(cold.primal).all():
+        part.reset()
+        return (
+            "shift",
+            f"shift: the warm-up's cold solve at x0 did not converge ({cold.return_status}), nothing to compare",
+        )
+    shift = _warm_iterations(part, cold, p)
+    part.use_settings(replace(settings, warm_start="simulate"))
+    simulate = _warm_iterations(part, cold, p)
+    part.reset()
+    counts = f"simulate {'+'.join(map(str, simulate))}, shift {'+'.join(map(str, shift))} iterations"
+    if sum(shift) < sum(simulate):
+        return "shift", f"shift: its warm-started solves took fewer iterations in the warm-up ({counts})"
+    return "simulate", f"simulate: its warm-started solves took no more iterations in the warm-up ({counts})"
 
 
 def run_trial(part: WarmStartedNlp, settings: NlpSettings) -> Trial:

@@ -189,7 +189,7 @@ class RelaxedNlp:
         self.idx_g = rows.index()
         """Constraint rows by kind: ``dyn`` (N x nx, interval k), ``init`` (1 x nx), ``soft`` (N+1 x n_soft,
         node k), ``hard`` (N x n_hard, nodes 1..N), ``sos1`` (N x groups), ``terminal`` (1 x n_terminal)."""
-        self._rollout: ca.Function | None = None
+        self._rollout: NumericCall | None = None
         self._calls: dict[int, BufferedCall] = {}
         self.last_stats: dict = {}
         """The solver's ``stats()`` of the last :meth:`solve` (iterations, timings, fatrop's structure)."""
@@ -410,7 +410,7 @@ class RelaxedNlp:
     def build_rollout(self) -> None:
         """Build the Function behind :meth:`rollout_guess` now (at compile time) instead of on first use."""
         if self._rollout is None:
-            self._rollout = self.rollout_function()
+            self._rollout = NumericCall(self.rollout_function())
 
     def rollout_function(self) -> ca.Function:
         """rollout(x0, w (nw x N), u (nu x N), p, t0) -> (states nx x N+1, smallest slacks n_soft x N+1)."""
@@ -437,17 +437,40 @@ class RelaxedNlp:
         integrator with the modes ``w`` (N x nw, default uniform in each group) and u_init, slacks at
         their smallest feasible value max(0, -g_soft). Interior-point solvers need far fewer
         iterations from it than from :meth:`initial_guess` (x held at x0)."""
-        pr = self.problem
-        n = pr.n_intervals
-        self.build_rollout()
         guess = self.initial_guess(x0)
-        w = guess[self.idx_w] if w is None else np.asarray(w, float)
-        u = np.broadcast_to(pr.u_init, (n, pr.nu))
-        x_nodes, s_nodes = self._rollout(x0, w.T, u.T, p, t0_s)
-        guess[self.idx_x] = np.asarray(x_nodes).T
-        guess[self.idx_s] = np.asarray(s_nodes).T
-        guess[self.idx_w] = w
+        if w is not None:
+            guess[self.idx_w] = w
+        x_nodes, s_nodes = self._simulated(guess, x0, t0_s, p)
+        guess[self.idx_x] = x_nodes
+        guess[self.idx_s] = s_nodes
         return guess
+
+    def simulate(self, guess: np.ndarray, x0: np.ndarray, t0_s: float, p: np.ndarray) -> np.ndarray:
+        """``guess`` (modified in place and returned) with its states simulated from x0 by the NLP's
+        own integrator under its own modes and controls, and its slacks raised to the smallest
+        feasible value where they are below it: a shifted warm start whose dynamics hold at the
+        first iterate (the measured state differs from the predicted one: the plant applies the
+        rounded modes, not the relaxed ones). A free-end-time NLP (its interval length is a
+        variable) only gets x0 at its first node."""
+        if self.idx_T is not None:
+            guess[self.idx_x[0]] = x0
+            return guess
+        x_nodes, s_nodes = self._simulated(guess, x0, t0_s, p)
+        guess[self.idx_x] = x_nodes
+        guess[self.idx_s] = np.maximum(guess[self.idx_s], s_nodes)
+        return guess
+
+    def _simulated(
+        self, guess: np.ndarray, x0: np.ndarray, t0_s: float, p: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """(states (N+1, nx), smallest feasible slacks (N+1, n_soft)) simulated from x0 under the
+        guess's modes and controls (the rollout Function through its buffer: flat in CasADi's
+        column-major order, which is the guess's row-major (N, n) order)."""
+        self.build_rollout()
+        assert self._rollout is not None
+        n = self.problem.n_intervals
+        x_nodes, s_nodes = self._rollout(x0, guess[self.idx_w], guess[self.idx_u], p, t0_s)
+        return x_nodes.reshape(n + 1, self.problem.nx), s_nodes.reshape(n + 1, -1)
 
     def solve(
         self,

@@ -60,7 +60,8 @@ def test_a_dead_worker_is_an_error_not_a_hang_and_close_reaps_the_workers():
 
 
 def test_worker_count_auto_is_one_for_small_problems_and_capped_by_the_environment(monkeypatch):
-    small, big = fleet(), fleet(targets=tuple(0.1 * i + 0.05 for i in range(AUTO_WORKERS_MIN_AGENTS)))
+    small = fleet(targets=tuple(0.1 * i + 0.05 for i in range(AUTO_WORKERS_MIN_AGENTS - 1)))
+    big = fleet(targets=tuple(0.1 * i + 0.05 for i in range(AUTO_WORKERS_MIN_AGENTS)))
     assert worker_count("auto", small) == 1
     assert worker_count(3, small) == 3
     monkeypatch.setenv(WORKERS_ENV, "1")

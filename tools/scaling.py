@@ -5,9 +5,10 @@ crossing a field through static and moving obstacles, :mod:`formulations.nsb_ext
 n = 3, 10, 30, 100 at N = 60 intervals of 50 ms (T = 3 s, the paper's), and for N = 20, 60, 120
 at n = 3 (same 50 ms intervals: T = 1, 3, 6 s), each with several ``sur`` configurations:
 
-- ``default``: the default ``sur``: one NLP per robot (Remark 2), fatrop, shifted warm start,
-  NLP functions compiled to C (``jit=auto``: one library per robot shape, so at any fleet size),
-  the robots' NLPs of a sample on all cores from 8 robots on (``workers=auto``);
+- ``default``: the default ``sur``: one NLP per robot (Remark 2), fatrop, shifted warm start
+  with its states simulated from the measured state (``warm_start=auto``), NLP functions
+  compiled to C (``jit=auto``: one library per robot shape, so at any fleet size), the robots'
+  NLPs of a sample on all cores from 3 robots on (``workers=auto``);
 - ``serial``: the same on one core (``sur[workers=1]``);
 - ``interpreted``: the same on one core with CasADi's interpreter (``sur[jit=off,workers=1]``):
   the reference every other configuration's plan is compared with (``same_as_interpreted``);

@@ -129,9 +129,10 @@ PRESETS: dict[str, dict[str, Any]] = {
 """What each preset sets (``fast`` is the defaults of :class:`SurOptions`)."""
 
 
-AUTO_WORKERS_MIN_AGENTS = 8
-"""``workers=auto`` solves in parallel from this many agents on: below it, one NLP per core does
-not pay for the pipes (measured: docs/fast_mpc.md)."""
+AUTO_WORKERS_MIN_AGENTS = 3
+"""``workers=auto`` solves in parallel from this many agents on (measured at 3 robots: 0.84-0.92
+of the serial mean step, and a lower max; docs/fast_mpc.md); the library has no problem of two
+agents to measure it on."""
 WORKERS_ENV = "MIOCP_BENCH_WORKERS"
 """Caps ``workers=auto`` (e.g. 1 when runs already share the cores: ``--jobs``, parallel tests)."""
 

@@ -12,7 +12,7 @@ import pytest
 import formulations
 import solvers
 from benchmark.simulate import closed_loop
-from solvers.mpc.nlp_choice import AUTO_FATROP_BUDGET, IPOPT_MARGIN, Trial, clearly_fatrop, decide
+from solvers.mpc.nlp_choice import AUTO_FATROP_BUDGET, IPOPT_MARGIN, WARMUP_SAMPLES, Trial, clearly_fatrop, decide
 from tests_helpers import toy_problem
 
 
@@ -105,7 +105,7 @@ def test_auto_warm_start_keeps_the_shift_where_simulating_the_plan_misses_its_te
     hard = solvers.create("sur").compile(formulations.build("fuller"))
     assert hard.warm_start == "shift" and hard.warm_start_choice.startswith("shift: ")
     counts = [int(i) for i in re.findall(r"\d+", hard.warm_start_choice.split("(", 1)[1])]
-    simulate, shift = counts[:5], counts[5:]
+    simulate, shift = counts[:WARMUP_SAMPLES], counts[WARMUP_SAMPLES:]
     assert sum(shift) < sum(simulate)
     soft = solvers.create("sur").compile(formulations.build("fuller_soft"))
     assert soft.warm_start == "simulate" and soft.warm_start_choice.startswith("simulate: ")
@@ -128,3 +128,12 @@ def test_auto_warm_start_is_measured_on_the_first_robot_recorded_and_used_for_ev
 def test_auto_warm_start_keeps_the_shift_when_the_cold_solve_fails():
     compiled = solvers.create("sur").compile(toy_problem(hard_lower=2.0))  # infeasible
     assert compiled.warm_start == "shift" and "did not converge" in compiled.warm_start_choice
+
+
+def test_auto_warm_start_is_the_shift_for_rti_and_a_free_end_time_without_a_warm_up():
+    """RTI linearises at the shifted plan, and a free end time's simulate is the shift: neither
+    runs the warm-up, both record shift."""
+    rti = solvers.create("sur", rti=True).compile(formulations.build("nsb_static", t_final_s=0.25))
+    assert rti.warm_start == "shift" and rti.warm_start_choice == ""
+    free = solvers.create("sur").compile(formulations.build("double_integrator_min_time"))
+    assert free.warm_start == "shift" and "horizon is free" in free.warm_start_choice

@@ -15,6 +15,7 @@ from benchmark.simulate import closed_loop, open_loop
 from formulations.problem import ProblemError
 from solvers.base import SolverError
 from solvers.rounding import is_sos1, sur_error_bound
+from solvers.transcription.nlp import RelaxedNlp
 from tests_helpers import toy_problem
 
 
@@ -213,14 +214,18 @@ def test_an_infeasible_open_loop_problem_is_an_infeasible_row_not_an_error():
     assert "no plan" in row["error"] and row["compile_s"] > 0
 
 
-def test_cia_takes_every_warm_start_of_its_relaxed_nlp_and_applies_the_same_plan():
+def test_cia_takes_every_warm_start_of_its_relaxed_nlp_and_applies_the_same_plan(monkeypatch):
     """``cia``'s relaxed NLP is warm-started like ``sur``'s (``simulate``: the shifted solution with
     its states simulated from the measured state); on the convex toy problem every warm start
     reaches the same relaxed optimum, so the closed loops apply the same modes."""
     problem = toy_problem()
+    calls = []
+    original = RelaxedNlp.simulate
+    monkeypatch.setattr(RelaxedNlp, "simulate", lambda self, *args: calls.append(1) or original(self, *args))
     runs = {
         ws: closed_loop(problem, solvers.get("cia")(warm_start=ws).compile(problem)) for ws in ("shift", "simulate")
     }
+    assert len(calls) == runs["simulate"].n_steps - 1  # every warm-started solve; none for shift
     assert all(set(run.step_status) == {"ok"} for run in runs.values())
     np.testing.assert_array_equal(runs["simulate"].w, runs["shift"].w)
     with pytest.raises(solvers.SolverError, match="warm_start"):

@@ -8,8 +8,8 @@ Two presets (``preset=``; options you give explicitly win over the preset's):
 
 - ``fast`` (the default): one NLP per robot when no global task couples them (Remark 2), fatrop,
   warm start shifted one interval (the primal, its states simulated from the measured state
-  where a compile-time warm-up shows that this saves iterations; for Ipopt the multipliers
-  too; small initial barrier), dynamically
+  unless a compile-time warm-up shows the plain shift taking fewer iterations; for Ipopt the
+  multipliers too; small initial barrier), dynamically
   consistent cold start, cold race on hard samples, NLP functions compiled to C when small
   enough (``jit=auto``, cached on disk); see :mod:`solvers.mpc.fast_mpc` and docs/fast_mpc.md for
   what each buys.
@@ -160,6 +160,8 @@ class SurCompiled(Compiled):
             raise SolverError("sur: rti=true takes one SQP step per sample and does not optimise a free end time")
         if free_end:  # T couples every stage and agent: one NLP, Ipopt (fatrop needs the stage structure)
             settings = dataclasses.replace(settings, solver="ipopt")
+        if options.rti and settings.warm_start == "auto":  # RTI's step linearises at the shifted plan
+            settings = dataclasses.replace(settings, warm_start="shift")
         self.mpc = MpcNlp(
             problem,
             settings,
@@ -289,8 +291,12 @@ class SurSolver(Solver):
             else f"one NLP for the whole problem ({mpc.centralized_reason})"
         )
         why = compiled.warm_start_choice.split(": ", 1)[-1]
-        warm = f"; warm_start = {compiled.warm_start}: {why}" if compiled.warm_start_choice else ""
-        return f"{layout}, nlp = {compiled.nlp_solver}; {compiled.nlp_choice}{warm}"
+        parts = [
+            f"{layout}, nlp = {compiled.nlp_solver}",
+            compiled.nlp_choice,
+            f"warm_start = {compiled.warm_start}: {why}" if compiled.warm_start_choice else "",
+        ]
+        return "; ".join(part for part in parts if part)
 
     def compile(self, problem: Problem) -> Compiled:
         if problem.nu:

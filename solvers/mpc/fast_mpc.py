@@ -166,11 +166,9 @@ class WarmStartedNlp:
         if settings.solver == "auto":
             solver, self.choice = self._choose(settings)
             settings = replace(settings, solver=solver)
+        auto_warm = settings.warm_start == "auto"
         try:
-            if settings.warm_start == "auto":  # on the chosen solver
-                warm_start, self.warm_choice = choose_warm_start(self, settings)
-                settings = replace(settings, warm_start=warm_start)
-            self.use_settings(settings)
+            self.use_settings(replace(settings, warm_start="shift") if auto_warm else settings)
         except RuntimeError:  # fatrop's structure detection refuses a row coupling two stages
             if settings.solver != "fatrop":
                 raise
@@ -178,6 +176,9 @@ class WarmStartedNlp:
                 f"nlp=fatrop: the NLP of {problem.scenario!r} is not stage-wise as fatrop needs it "
                 f"({NOT_STAGE_WISE}); use nlp=ipopt or nlp=auto"
             ) from None
+        if auto_warm:  # on the chosen solver
+            warm_start, self.warm_choice = choose_warm_start(self, settings)
+            self.use_settings(replace(settings, warm_start=warm_start))
 
     def _choose(self, settings: NlpSettings) -> tuple[str, str]:
         """``nlp=auto``: both solvers' measured warm-ups, then :func:`solvers.mpc.nlp_choice.decide`

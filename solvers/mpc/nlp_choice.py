@@ -126,13 +126,16 @@ def choose_warm_start(part: WarmStartedNlp, settings: NlpSettings) -> tuple[str,
     solve at x0); ``shift`` is chosen when its solves took fewer iterations in all, else
     ``simulate`` (ties included: from x0 the paper's robots converge in one iteration either way,
     and their hard samples, an obstacle coming into view, come later; there the simulated start
-    saves iterations). When the cold solve does not converge there is nothing to compare: ``shift``.
-    Iterations, not times: the choice is the same on every run. Measured on the
+    saves iterations). When the cold solve does not converge there is nothing to compare, and on
+    a free end time (:meth:`~solvers.transcription.nlp.RelaxedNlp.simulate` shifts only): ``shift``.
+    Iterations, not times: for a given NLP solver the choice is the same on every run. Measured on the
     library (docs/fast_mpc.md): the simulated start is faster on the NSB problems and the double
     tank, slower where the plan must meet terminal constraints (Fuller's problem: the plan simulated
     from the measured state misses its end point) or the shifted plan is already optimal to within
-    a step (Lotka-Volterra); the warm-up sees both."""
+    a step (Lotka-Volterra with Ipopt); the warm-up sees both."""
     pr = part.nlp.problem
+    if part.nlp.idx_T is not None:
+        return "shift", "shift: the NLP's horizon is free (a variable), so simulate is the shift there"
     x0, p = pr.x0.copy(), pr.p_default
     part.use_settings(replace(settings, warm_start="shift"))
     cold = part.solve_cold(x0, 0.0, p)

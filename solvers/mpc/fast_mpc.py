@@ -337,6 +337,22 @@ class WarmStartedNlp:
         return nlp.solve(x0, t0_s, p, guess=guess, lam_x=lam_x, lam_g=lam_g)
 
 
+class _BaseUnlessSet:
+    """An attribute of a :class:`SharedShapeNlp` that reads its base's value until one is set on
+    the agent itself (the choices' texts: measured on the base, said otherwise for the others)."""
+
+    def __set_name__(self, owner: type, name: str) -> None:
+        self.name, self.own = name, f"_{name}"
+
+    def __get__(self, obj: Any, owner: type | None = None) -> Any:
+        if obj is None:
+            return self
+        return obj.__dict__.get(self.own, getattr(obj.base, self.name))
+
+    def __set__(self, obj: Any, value: str) -> None:
+        obj.__dict__[self.own] = value
+
+
 class SharedShapeNlp:
     """An agent's NLP solved by the solvers of another agent of its shape (:mod:`formulations.shapes`):
     their NLP functions are the same, so are their solvers; only the warm start is the agent's own.
@@ -345,8 +361,6 @@ class SharedShapeNlp:
     def __init__(self, base: WarmStartedNlp, problem: Problem):
         self.base, self.problem = base, problem
         self._last: NlpResult | None = None
-        self._choice: str | None = None
-        self._warm_choice: str | None = None
 
     @property
     def nlp(self) -> RelaxedNlp:
@@ -360,23 +374,10 @@ class SharedShapeNlp:
     def jit_compiled(self) -> bool:
         return self.base.jit_compiled
 
-    @property
-    def choice(self) -> str:
-        """Why the NLP solver is the one it is: the base's, unless said otherwise."""
-        return self.base.choice if self._choice is None else self._choice
-
-    @choice.setter
-    def choice(self, value: str) -> None:
-        self._choice = value
-
-    @property
-    def warm_choice(self) -> str:
-        """Why the warm start is the one it is: the base's, unless said otherwise."""
-        return self.base.warm_choice if self._warm_choice is None else self._warm_choice
-
-    @warm_choice.setter
-    def warm_choice(self, value: str) -> None:
-        self._warm_choice = value
+    choice = _BaseUnlessSet()
+    """Why the NLP solver is the one it is: the base's, unless said otherwise."""
+    warm_choice = _BaseUnlessSet()
+    """Why the warm start is the one it is: the base's, unless said otherwise."""
 
     def solve(self, x0: np.ndarray, t0_s: float, p: np.ndarray) -> NlpResult:
         """The base's solve from this agent's warm start (the base's own is put back afterwards)."""

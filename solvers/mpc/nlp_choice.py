@@ -106,15 +106,24 @@ def _disturbed_state(part: WarmStartedNlp, res: NlpResult, t_s: float, p: np.nda
     return part.nlp.step(res.x[0], w, res.u[0], p, t_s)[0]
 
 
-def _warm_iterations(part: WarmStartedNlp, cold: NlpResult, p: np.ndarray) -> list[int]:
-    """The iterations of the warm-up's warm-started solves after ``cold`` (each from the disturbed
-    state of the last, as :func:`run_trial` does), with ``part``'s current settings."""
-    dt_s, res, iterations = part.nlp.problem.dt_s, cold, []
+def _warm_samples(part: WarmStartedNlp, cold: NlpResult, p: np.ndarray, repeats: int = 1):
+    """The warm-up's warm-started solves after ``cold``, with ``part``'s current settings: each
+    from the state the last one reaches with its first interval's modes rounded
+    (:func:`_disturbed_state`); yields (result, best time in ms of ``repeats`` solves)."""
+    dt_s, res = part.nlp.problem.dt_s, cold
     for k in range(1, WARMUP_SAMPLES + 1):
-        x = _disturbed_state(part, res, (k - 1) * dt_s, p)
-        res = part.solve_warm(x, k * dt_s, p, res)
-        if not np.isfinite(res.primal).all():  # counts as the iteration limit for this and every later sample
-            return iterations + [part.settings.max_iter] * (WARMUP_SAMPLES + 1 - k)
+        x, last = _disturbed_state(part, res, (k - 1) * dt_s, p), res
+        res, ms = _timed(lambda x=x, k=k, last=last: part.solve_warm(x, k * dt_s, p, last), repeats)
+        yield res, ms
+
+
+def _warm_iterations(part: WarmStartedNlp, cold: NlpResult, p: np.ndarray) -> list[int]:
+    """The iterations of the warm-up's warm-started solves after ``cold`` (:func:`_warm_samples`);
+    a non-finite solve counts as the iteration limit for itself and every later sample."""
+    iterations: list[int] = []
+    for res, _ in _warm_samples(part, cold, p):
+        if not np.isfinite(res.primal).all():
+            return iterations + [part.settings.max_iter] * (WARMUP_SAMPLES - len(iterations))
         iterations.append(res.iterations)
     return iterations
 
@@ -161,16 +170,13 @@ def run_trial(part: WarmStartedNlp, settings: NlpSettings) -> Trial:
     trial = Trial(settings.solver, samples=max(1, int(round((pr.t_final_s or pr.horizon_s) / pr.dt_s))))
     part.use_settings(settings)
     x, p = pr.x0.copy(), pr.p_default
-    res, ms = _timed(lambda: part.solve_cold(x, 0.0, p), WARMUP_REPEATS)
-    trial.iterations.append(res.iterations)
+    cold, ms = _timed(lambda: part.solve_cold(x, 0.0, p), WARMUP_REPEATS)
+    trial.iterations.append(cold.iterations)
     trial.times_ms.append(ms)
-    if res.status != "ok" or res.iterations > AUTO_FATROP_BUDGET:
-        trial.stalled = f"needed {res.iterations} iterations at x0 ({res.return_status})"
+    if cold.status != "ok" or cold.iterations > AUTO_FATROP_BUDGET:
+        trial.stalled = f"needed {cold.iterations} iterations at x0 ({cold.return_status})"
         return trial
-    for k in range(1, WARMUP_SAMPLES + 1):
-        x = _disturbed_state(part, res, (k - 1) * pr.dt_s, p)
-        last = res
-        res, ms = _timed(lambda x=x, k=k, last=last: part.solve_warm(x, k * pr.dt_s, p, last), WARMUP_REPEATS)
+    for res, ms in _warm_samples(part, cold, p, WARMUP_REPEATS):
         trial.iterations.append(res.iterations)
         trial.times_ms.append(ms)
         if not np.isfinite(res.primal).all():

@@ -230,3 +230,20 @@ def test_cia_takes_every_warm_start_of_its_relaxed_nlp_and_applies_the_same_plan
     np.testing.assert_array_equal(runs["simulate"].w, runs["shift"].w)
     with pytest.raises(solvers.SolverError, match="warm_start"):
         solvers.get("cia")(warm_start="auto")  # auto is sur's: cia has no warm-up to measure it
+
+
+@pytest.mark.parametrize("spec", ["sur[warm_start=simulate]", "cia[warm_start=simulate]"])
+def test_bad_input_to_a_simulated_warm_start_is_named_and_keeps_the_warm_start(spec):
+    """The simulated warm start evaluates the rollout at x0 and p: bad ones are the field's
+    ProblemError before it runs, and the next good solve is warm-started as before."""
+    problem = toy_problem()
+    name, options = solvers.parse_spec(spec)
+    compiled = solvers.create(name, **options).compile(problem)
+    x0, p = np.asarray(problem.x0, float), problem.p_default
+    first = compiled.solve(x0, 0.0, p)
+    cases = ((x0, np.append(p, 1.0), "p"), ([np.nan], p, "x0"), ([0.0, 0.0], p, "x0"))
+    for bad_x0, bad_p, field in cases:
+        with pytest.raises(ProblemError, match=f"^{field}: "):
+            compiled.solve(bad_x0, 0.2, bad_p)
+    again = compiled.solve(x0 + 0.1, 0.2, p)
+    assert first.status == again.status == "ok"

@@ -62,15 +62,16 @@ def test_the_nlp_rows_are_w_times_g_at_the_first_node_of_each_interval(soft):
     g = ca.Function("g", [nlp.expressions["x"], nlp.expressions["p"]], [nlp.expressions["g"]])
     rng = np.random.default_rng(0)
     primal = rng.uniform(-1.0, 1.0, nlp.n_var)
-    rows = np.asarray(g(primal, np.zeros(nlp.expressions["p"].numel()))).reshape(-1)
+    params = rng.uniform(-1.0, 1.0, nlp.expressions["p"].numel())  # [x_hat0, p, t0]
+    rows = np.asarray(g(primal, params)).reshape(-1)
     xs, ws = primal[nlp.idx_x[:, 0]], primal[nlp.idx_w[:, 0]]
     n = problem.n_intervals
     if soft:  # nodes 0..N with their slacks; the last node starts no interval
         slacks = primal[nlp.idx_s[:, 0]]
         expected = np.append(ws * (CEILING_M - xs[:n]), 0.0) + slacks
         np.testing.assert_allclose(rows[nlp.idx_g["soft"][:, 0]], expected, rtol=1e-12, atol=1e-12)
-    else:  # nodes 1..N (node 0 is the measured state)
-        expected = np.append(ws[1:] * (CEILING_M - xs[1:n]), 0.0)
+    else:  # nodes 0..N: node 0 is the measured state x_hat0, but whether to climb on interval 0 is decided here
+        expected = np.append(ws * (CEILING_M - np.r_[params[0], xs[1:n]]), 0.0)
         np.testing.assert_allclose(rows[nlp.idx_g["hard"][:, 0]], expected, rtol=1e-12, atol=1e-12)
 
 
@@ -94,12 +95,12 @@ def test_the_metrics_count_a_mode_row_only_where_its_mode_is_applied(mode, viola
 
 def enumerated_optimum(problem: Problem, ruled: bool) -> float:
     """The best plan of the lift by trying all 2^N of them (Euler by hand, the rule checked at the
-    first node of every climbing interval but node 0, the measured state)."""
+    first node of every climbing interval, node 0 included)."""
     best = np.inf
     for plan in itertools.product((1.0, -1.0), repeat=problem.n_intervals):
         x, cost, kept = float(problem.x0[0]), 0.0, True
-        for k, velocity in enumerate(plan):
-            kept &= not (ruled and velocity > 0 and k >= 1 and x > CEILING_M + 1e-12)
+        for velocity in plan:
+            kept &= not (ruled and velocity > 0 and x > CEILING_M + 1e-12)
             cost, x = cost - DT_S * x, x + DT_S * velocity
         if kept:
             best = min(best, cost)

@@ -4,7 +4,9 @@ The relaxed NLP is the one ``sur`` solves (compiled once, warm-started). Each SO
 controls are then approximated by the binary plan of smallest integral error eta subject to at
 most ``Problem.max_switches`` mode changes over the horizon (:mod:`solvers.cia`, dedicated
 branch-and-bound or the HiGHS MILP). In closed loop the mode applied before the horizon is fixed
-(a change at the first interval counts). Where the problem has continuous controls they are
+(a change at the first interval counts). A mode whose own (vanishing) hard constraint fails at the
+measured state is ruled out of the first interval, the one a closed loop applies
+(:func:`~solvers.backends.relaxed.first_interval_forbidden`). Where the problem has continuous controls they are
 re-solved with the modes fixed, through the bounds of the same NLP. With ``method=bnb``,
 ``extra["anytime"]`` is the rounding's trace as JSON, ``[[t_s, incumbent eta, lower bound], ...]``
 (null where not finite), of the group whose rounding took longest.
@@ -23,7 +25,7 @@ from formulations.problem import Problem
 
 from ..base import Capabilities, Compiled, Solution, Solver, quiet_native_output
 from ..rounding.cia import cia
-from .relaxed import RelaxedNlpCompiled, RelaxedNlpOptions, ipopt_options
+from .relaxed import RelaxedNlpCompiled, RelaxedNlpOptions, first_interval_forbidden, ipopt_options
 
 
 @dataclass(frozen=True)
@@ -58,20 +60,25 @@ class CiaCompiled(RelaxedNlpCompiled):
             return self.options.max_switches
         return None if self.problem.max_switches is None else self.problem.max_switches[group]
 
-    def _rules(self, t0_s: float) -> list[dict]:
+    def _rules(self, t0_s: float, first_forbidden: np.ndarray | None = None) -> list[dict]:
         """Per group, the problem's mode rules (:mod:`formulations.mode_rules`) as CIA's keyword
         arguments on this horizon (None where a rule is not set; within a set rule, no limit for a
-        mode is 0 for minimum times and inf for maximum times). In closed loop each horizon starts
+        mode is 0 for minimum times and inf for maximum times). ``first_forbidden`` (nw,) rules modes
+        out of the first interval (:func:`~solvers.backends.relaxed.first_interval_forbidden`).
+        In closed loop each horizon starts
         from the applied previous mode only (CIA's convention), so the run's history before it is
         not seen: the ``mode_violations`` column counts what the applied sequence breaks."""
         pr, rules = self.problem, self.problem.mode_rules
+        forbidden = np.zeros((pr.n_intervals, pr.nw), dtype=bool)
+        if first_forbidden is not None:
+            forbidden[0] = first_forbidden
         if rules is None:
-            return [{} for _ in pr.group_slices]
+            return [{"forbidden_modes": forbidden[:, sl].T} if forbidden[:, sl].any() else {} for sl in pr.group_slices]
+        forbidden |= mode_rules.forbidden_mask(rules, pr, t0_s, pr.n_intervals)
         times = {
             name: mode_rules.per_mode(rules, pr, name)
             for name in ("min_up_s", "min_down_s", "max_up_s", "total_max_up_s")
         }
-        forbidden = mode_rules.forbidden_mask(rules, pr, t0_s, pr.n_intervals)
         tables = mode_rules.transitions(rules, pr)
         out = []
         for g, sl in enumerate(pr.group_slices):
@@ -90,10 +97,12 @@ class CiaCompiled(RelaxedNlpCompiled):
             })  # fmt: skip
         return out
 
-    def _round(self, w_rel: np.ndarray, t0_s: float = 0.0, dt_s: float | None = None) -> tuple[np.ndarray, float, str]:
+    def _round(
+        self, w_rel: np.ndarray, t0_s: float = 0.0, dt_s: float | None = None, first_forbidden: np.ndarray | None = None
+    ) -> tuple[np.ndarray, float, str]:
         pr, opts = self.problem, self.options
         w, eta, status = np.zeros_like(w_rel), 0.0, "ok"
-        rules = self._rules(t0_s)
+        rules = self._rules(t0_s, first_forbidden)
         self._anytime = []
         dt_s = pr.dt_s if dt_s is None else dt_s  # free end time: the relaxed solution's T / N
         for g, sl in enumerate(pr.group_slices):
@@ -117,7 +126,8 @@ class CiaCompiled(RelaxedNlpCompiled):
             return Solution("error", np.full_like(res.w, np.nan), res.u, message=f"Ipopt: {res.return_status}")
         free_end = self.problem.free_end_time is not None
         dt_s = res.end_time_s / self.problem.n_intervals if free_end else self.problem.dt_s
-        w, eta, cia_status = self._round(res.w, t0_s, dt_s)
+        first_forbidden = first_interval_forbidden(self.problem, np.asarray(x0, float), res.u[0], p, t0_s)
+        w, eta, cia_status = self._round(res.w, t0_s, dt_s, first_forbidden)
         if cia_status == "infeasible":
             return Solution(
                 "infeasible",
@@ -125,7 +135,8 @@ class CiaCompiled(RelaxedNlpCompiled):
                 res.u,
                 w_rel=res.w,
                 message="CIA: no plan meets the switch limit"
-                + (" and mode rules" if self.problem.mode_rules is not None else ""),
+                + (" and mode rules" if self.problem.mode_rules is not None else "")
+                + (" with the modes whose constraints fail at x0 off on interval 0" if first_forbidden.any() else ""),
             )
         u, x, objective, end_time_s = res.u, res.x, float("nan"), res.end_time_s
         if self.problem.nu or free_end:  # re-solve the controls (and the end time) with the modes fixed

@@ -21,7 +21,7 @@ from ..options import DiscretisationOptions, IpoptOptions, TimeLimitOptions
 from ..rounding.sum_up import sur_groups
 from ..transcription.nlp import NlpResult, RelaxedNlp
 
-__all__ = ["RelaxedNlpCompiled", "RelaxedNlpOptions", "ipopt_options", "round_plan"]
+__all__ = ["RelaxedNlpCompiled", "RelaxedNlpOptions", "first_interval_forbidden", "ipopt_options", "round_plan"]
 
 
 @dataclass(frozen=True)
@@ -52,6 +52,33 @@ def round_plan(problem: Problem, w_rel: np.ndarray) -> tuple[np.ndarray, float]:
     """SUR of each SOS1 group of a relaxed plan (N x n_w); returns the binary plan and its eta."""
     starts = np.array([sl.start for sl in problem.group_slices], dtype=np.int64)
     return sur_groups(w_rel, starts, problem.dt_s)
+
+
+VANISHING_TOL = 1e-9
+"""A mode's own hard constraint below -VANISHING_TOL at the measured state rules the mode out of the
+first interval (:func:`first_interval_forbidden`)."""
+
+
+def first_interval_forbidden(
+    problem: Problem, x0: np.ndarray, u0: np.ndarray, p: np.ndarray, t0_s: float
+) -> np.ndarray:
+    """(nw,) True for each mode whose own (vanishing) hard path constraints fail at the measured state
+    x0 (with the first interval's controls u0): the mode may not run on the first interval, whatever a
+    rounding of the relaxed modes would prefer. The relaxed NLP keeps w_0j g_j(x0) >= 0 itself; a
+    rounding that looks at integrals over the horizon (CIA) could still pick such a mode, and in closed
+    loop the first interval is the one applied. A group whose modes would all be ruled out keeps them
+    all (the NLP was infeasible there; its status says so)."""
+    modes = problem.constraint_modes(soft=False)
+    forbidden = np.zeros(problem.nw, dtype=bool)
+    if not (modes >= 0).any():
+        return forbidden
+    g = np.asarray(problem.hard_constraint_function(x0, u0, p, t0_s), float).reshape(-1)
+    failing = (modes >= 0) & (g < -VANISHING_TOL)
+    forbidden[modes[failing]] = True
+    for sl in problem.group_slices:
+        if forbidden[sl].all():
+            forbidden[sl] = False
+    return forbidden
 
 
 def ipopt_options(options: IpoptOptions, max_wall_time_s: float | None = None) -> dict:

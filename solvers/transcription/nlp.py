@@ -2,7 +2,8 @@
 
 Variables, stage-wise: ``[x_0, s_0, w_0, u_0, x_1, s_1, w_1, u_1, ..., x_N, s_N]`` with the relaxed
 modes w_k in [0, 1], one SOS1 equality per group and interval, slacks s_k >= 0 of the soft path
-constraints on every node, hard path constraints on nodes 1..N (node 0 is the measured state).
+constraints on every node, hard path constraints on nodes 1..N (node 0 is the measured state) and, at
+node 0, those that hold only in one mode (a vanishing constraint decides the first interval's modes).
 The objective is the stage-cost integral of every interval (a quadrature integrated with the
 states), the terminal cost, and dt * P * s**2 on every node for the soft constraints.
 NLP parameters ``[x_hat0, p, t0]``: nothing symbolic is rebuilt between solves. Mode bounds can
@@ -129,6 +130,17 @@ def _mode_dependent(problem: Problem, soft: bool):
     return lambda x, w, u, p, t: g(x, u, p, t) * problem.mode_factor(w, soft)
 
 
+def _node0_mask(problem: Problem) -> ca.DM | None:
+    """Which hard rows hold at node 0: the mode-dependent ones (1), not the others (0); None when no
+    hard row depends on a mode (node 0 then has no hard rows). At node 0 the state is the measured
+    one, so a row that always holds could only make the NLP infeasible; a row of mode j decides
+    whether mode j may run on the first interval (w_0j g(x_hat0) >= 0), a decision of this NLP."""
+    modes = problem.constraint_modes(soft=False)
+    if not (modes >= 0).any():
+        return None
+    return ca.DM((modes >= 0).astype(float))
+
+
 class _Rows:
     """Constraint rows as they are added: expressions, bounds, and the row indices of each kind."""
 
@@ -188,7 +200,8 @@ class RelaxedNlp:
         self.ubg = np.concatenate(rows.upper)
         self.idx_g = rows.index()
         """Constraint rows by kind: ``dyn`` (N x nx, interval k), ``init`` (1 x nx), ``soft`` (N+1 x n_soft,
-        node k), ``hard`` (N x n_hard, nodes 1..N), ``sos1`` (N x groups), ``terminal`` (1 x n_terminal)."""
+        node k), ``hard`` (N x n_hard, nodes 1..N; N+1 x n_hard, nodes 0..N, when a hard row depends on a
+        mode: at node 0 only those rows, the others are 0), ``sos1`` (N x groups), ``terminal`` (1 x n_terminal)."""
         self._rollout: NumericCall | None = None
         self._calls: dict[int, BufferedCall] = {}
         self.last_stats: dict = {}
@@ -251,6 +264,7 @@ class RelaxedNlp:
         n_hard = int(pr.hard_constraint_function.size1_out(0))
         soft_g, hard_g = _mode_dependent(pr, soft=True), _mode_dependent(pr, soft=False)
         off = ca.SX.zeros(pr.nw)  # at node N no interval starts: mode-dependent rows do not hold there
+        node0_hard = _node0_mask(pr)
         rows = _Rows()
         weights = ca.DM(pr.slack_weights)
         objective = 0
@@ -266,8 +280,11 @@ class RelaxedNlp:
             if self.n_soft:
                 rows.add("soft", soft_g(xs[k], ws[k] if k < n else off, uk, p, tk) + ss[k], 0.0, np.inf)
                 objective = objective + dt * ca.dot(weights, ss[k] ** 2)
-            if n_hard and k > 0:
-                rows.add("hard", hard_g(xs[k], ws[k] if k < n else off, uk, p, tk), 0.0, np.inf)
+            if n_hard and (k > 0 or node0_hard is not None):
+                if k > 0:
+                    rows.add("hard", hard_g(xs[k], ws[k] if k < n else off, uk, p, tk), 0.0, np.inf)
+                else:  # at the measured state x_hat0 (= x_0): linear in w_0 where g depends on x only
+                    rows.add("hard", hard_g(x_hat0, ws[0], uk, p, tk) * node0_hard, 0.0, np.inf)
             if k < n:
                 rows.add("sos1", ca.vertcat(*[ca.sum1(ws[k][sl]) for sl in pr.group_slices]), 1.0, 1.0)
             else:

@@ -255,21 +255,32 @@ def quadrotor_rhs(x, mode, u):
 
 @pytest.fixture(scope="module")
 def quadrotor_runs() -> dict:
-    """Open-loop runs of cia, sto and bnb on the quadrotor: problem, metrics row, trajectory frame."""
+    """Open-loop runs of cia, sto, bnb and sur on the quadrotor: problem, metrics row, trajectory frame."""
     problem = formulations.build("quadrotor")
     out = {}
-    for spec, options in (("cia", {}), ("sto", {}), ("bnb", {"time_limit_s": 60})):
+    for spec, options in (("cia", {}), ("sto", {}), ("bnb", {"time_limit_s": 60}), ("sur", {"nlp": "ipopt"})):
         traj = open_loop(problem, solvers.create(spec, **options).compile(problem))
         assert traj.step_status == ["ok"], traj.step_message
         out[spec] = (metrics(problem, traj), traj.to_frame(problem))
     return problem, out
 
 
-def test_quadrotor_has_a_continuous_control_and_sur_declines_it():
-    problem = formulations.build("quadrotor")
+def test_quadrotor_has_a_continuous_control_and_sur_re_solves_it_with_the_modes_fixed(quadrotor_runs):
+    """sur rounds the modes, then re-solves the thrust with them fixed, as cia does: the plan it
+    returns is that NLP's optimum (its objective is the plant's cost), and the two roundings land
+    within 0.5 % of each other, above the relaxed bound."""
+    problem, runs = quadrotor_runs
     assert problem.nu == 1 and problem.nw == 3 and len(problem.mode_groups) == 1
-    with pytest.raises(solvers.SolverError, match="continuous controls"):
-        solvers.create("sur").compile(problem)
+    sur_row, cia_row = runs["sur"][0], runs["cia"][0]
+    compiled = solvers.create("sur", nlp="ipopt").compile(problem)
+    sol = compiled.solve(problem.x0, 0.0, problem.p_default)
+    assert sol.status == "ok" and np.isfinite(sol.objective)
+    assert sol.objective == pytest.approx(sur_row["cost"], rel=1e-4)  # the plant integrates finer than the NLP
+    fixed = compiled.nlps[0].solve(problem.x0, 0.0, problem.p_default, w_lb=sol.w, w_ub=sol.w)
+    np.testing.assert_allclose(sol.u, fixed.u, atol=1e-6)  # the controls of the fixed-mode optimum
+    assert sur_row["relaxed_cost"] <= sur_row["cost"] <= 1.005 * cia_row["cost"]
+    with pytest.raises(solvers.SolverError, match="rti=true"):
+        solvers.create("sur", rti=True).compile(problem)
 
 
 def test_quadrotor_methods_order_as_their_guarantees(quadrotor_runs):
@@ -279,7 +290,7 @@ def test_quadrotor_methods_order_as_their_guarantees(quadrotor_runs):
     cia_row, sto_row, bnb_row = runs["cia"][0], runs["sto"][0], runs["bnb"][0]
     assert cia_row["relaxed_cost"] <= bnb_row["cost"] + 1e-9 <= cia_row["cost"] + 2e-9
     assert sto_row["cost"] <= cia_row["cost"] + 1e-9
-    for row in (cia_row, sto_row, bnb_row):
+    for row in (cia_row, sto_row, bnb_row, runs["sur"][0]):
         assert row["max_violation"] < 1e-6  # x3 >= 0 and u in [0, 0.001]
 
 

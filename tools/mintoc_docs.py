@@ -77,11 +77,12 @@ def needs_tight_tolerance(problem: Problem) -> bool:
 
 
 def methods(problem: Problem, bnb_time_limit_s: float) -> list[Method]:
-    """The rows of a problem's table: SUR (without continuous controls), CIA with the problem's limit, CIA
-    with EXTRA_SWITCH_LIMIT, sto (without mode rules), bnb; the first row's relaxed value is the relaxed row."""
+    """The rows of a problem's table: SUR (continuous controls re-solved with the modes fixed), CIA with the
+    problem's limit, CIA with EXTRA_SWITCH_LIMIT, sto (without mode rules), bnb; the first row's relaxed
+    value is the relaxed row."""
     nlp = {"tol": TIGHT_TOL} if needs_tight_tolerance(problem) else {}
     limit = "none" if problem.max_switches is None else ", ".join(map(str, problem.max_switches))
-    out = [Method("sur", "sur", {**SUR_OPTIONS, **nlp})] if not problem.nu else []  # sur: no continuous controls
+    out = [Method("sur", "sur", {**SUR_OPTIONS, **nlp})]
     out.append(Method(f"cia (max_switches = {limit})", "cia", nlp))
     if problem.max_switches is None or max(problem.max_switches) != EXTRA_SWITCH_LIMIT:
         extra = {**nlp, "max_switches": EXTRA_SWITCH_LIMIT}

@@ -18,6 +18,12 @@ Two presets (``preset=``; options you give explicitly win over the preset's):
   as it is (not shifted). The baseline of the fast-MPC benchmark.
 
 ``rti=true`` replaces the converged solve by one SQP step per sample (:mod:`solvers.mpc.rti`).
+
+Continuous controls (a throttle beside the gears): the relaxed NLP optimises them with the relaxed
+modes; once the modes are rounded, the controls are re-solved with the modes fixed to the rounded
+plan (the same NLP, its mode bounds set to the plan, warm-started from the relaxed solution), as
+``cia`` does; the relaxed solution stays the next sample's warm start, and ``objective`` is the
+fixed-mode NLP's value.
 """
 
 from __future__ import annotations
@@ -229,19 +235,28 @@ class SurCompiled(Compiled):
         w, eta = round_plan(self.problem, res.w)
         if np.isfinite(res.end_time_s):  # SUR's choices do not depend on a common interval length; its eta does
             eta *= res.end_time_s / self.problem.horizon_s
-        message = "" if res.status == "ok" else f"{solver}: {res.return_status}"
+        status, message = res.status, "" if res.status == "ok" else f"{solver}: {res.return_status}"
+        u, x, objective, end_time_s = res.u, res.x, float("nan"), res.end_time_s
+        if self.problem.nu:  # the controls re-solved with the rounded modes fixed (as cia does)
+            fixed = self.mpc.solve_fixed(x0, t0_s, p, w, res)
+            extra["nlp_iterations"] = res.iterations + fixed.iterations
+            if np.isfinite(fixed.u).all():
+                u, x, objective, end_time_s = fixed.u, fixed.x, fixed.objective, fixed.end_time_s
+            if fixed.status != "ok" and status == "ok":
+                status, message = fixed.status, f"modes fixed: {solver}: {fixed.return_status}"
         return Solution(
-            res.status,
+            status,
             w,
-            res.u,
+            u,
             w_rel=res.w,
-            x=res.x,
+            x=x,
+            objective=objective,
             relaxed_objective=res.objective,
             eta=eta,
-            iterations=res.iterations,
+            iterations=extra["nlp_iterations"],
             message=message,
             extra=extra,
-            end_time_s=res.end_time_s,
+            end_time_s=end_time_s,
         )
 
 
@@ -251,7 +266,7 @@ class SurSolver(Solver):
     name = "sur"
     Options = SurOptions
     summary = "relaxed NLP (multiple shooting; per agent, fatrop, warm-started) + Sum-Up Rounding"
-    capabilities = Capabilities(warm_start=True, free_end_time=True)
+    capabilities = Capabilities(warm_start=True, free_end_time=True, continuous_controls=True)
 
     def __init__(self, **options: Any):
         preset = options.get("preset", SurOptions.preset)
@@ -281,8 +296,6 @@ class SurSolver(Solver):
         centralized, which NLP solver ``nlp=auto`` and which warm start ``warm_start=auto`` measure
         for it, and why. The NLP functions
         stay interpreted here (the choice is measured interpreted anyway)."""
-        if problem.nu:
-            return "declines it (continuous controls: use cia)"
         compiled = cls(jit="off").compile(problem)
         mpc = compiled.mpc
         layout = (
@@ -299,8 +312,6 @@ class SurSolver(Solver):
         return "; ".join(part for part in parts if part)
 
     def compile(self, problem: Problem) -> Compiled:
-        if problem.nu:
-            raise SolverError(
-                "sur: problems with continuous controls need the cia solver (modes fixed, controls re-solved)"
-            )
+        if problem.nu and self.options.rti:
+            raise SolverError("sur: rti=true takes one SQP step per sample; with continuous controls use rti=false")
         return SurCompiled(problem, self.options)

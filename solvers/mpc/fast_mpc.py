@@ -161,6 +161,8 @@ class WarmStartedNlp:
         self.warm_choice = ""
         """Which warm start ``warm_start=auto`` chose, and why (empty unless auto)."""
         self._library, self._made, self._by_start, self._last = None, {}, {}, None
+        self.cold_sample = True
+        """Whether the last :meth:`solve` was a cold one (the first after reset, or no warm start)."""
         if settings.cold_start == "rollout" or settings.warm_start in ("auto", "simulate"):
             self.nlp.build_rollout()  # here, not in the first sample
         if settings.solver == "auto":
@@ -282,7 +284,8 @@ class WarmStartedNlp:
         start (:meth:`_race`).
         """
         last, settings = self._last, self.settings
-        if last is None or settings.warm_start == "none":
+        self.cold_sample = last is None or settings.warm_start == "none"
+        if self.cold_sample:
             res = self._solve_cold(x0, t0_s, p)
         else:
             res = self._solve_warm(x0, t0_s, p, last)
@@ -306,6 +309,17 @@ class WarmStartedNlp:
         best = cold if better(cold, stopped) else stopped
         best.iterations = spent
         return best
+
+    def solve_fixed(self, x0: np.ndarray, t0_s: float, p: np.ndarray, w: np.ndarray, relaxed: NlpResult) -> NlpResult:
+        """The controls (and states) re-solved with the modes fixed to the binary plan ``w`` (N x nw),
+        from the relaxed solution with its modes set to ``w``: after a cold sample (the first, every
+        open-loop solve) by the cold solver (it meets tol), else by the one that continues a warm
+        solve (warm tolerance, no race limit). The relaxed solution stays the next sample's warm start."""
+        nlp = self.nlp
+        nlp.solver = self.cold if self.cold_sample else self.finish
+        guess = relaxed.primal.copy()
+        guess[nlp.idx_w] = w
+        return nlp.solve(x0, t0_s, p, guess=guess, w_lb=w, w_ub=w)
 
     def solve_cold(self, x0: np.ndarray, t0_s: float, p: np.ndarray) -> NlpResult:
         """One cold-started solve with the cold solver (no warm start kept)."""
@@ -392,6 +406,10 @@ class SharedShapeNlp:
 
     def reset(self) -> None:
         self._last = None
+
+    def solve_fixed(self, x0: np.ndarray, t0_s: float, p: np.ndarray, w: np.ndarray, relaxed: NlpResult) -> NlpResult:
+        """The base's :meth:`WarmStartedNlp.solve_fixed` (it keeps no state)."""
+        return self.base.solve_fixed(x0, t0_s, p, w, relaxed)
 
     def warm_up(self) -> None:
         """Nothing: the base's solvers were warmed up."""
@@ -545,12 +563,7 @@ class MpcNlp:
         if not np.isfinite(t0_s):
             raise ProblemError(f"t0_s: must be finite, got {t0_s!r}")
         if not self.subproblems:
-            res = self.parts[0].solve(x0, t0_s, p)
-            return MpcResult(
-                res.status, res.return_status, res.x, res.w, res.u, res.objective, res.iterations, [res], res.end_time_s
-            )
-        n = pr.n_intervals
-        x, w, u = np.empty((n + 1, pr.nx)), np.empty((n, pr.nw)), np.empty((n, pr.nu))
+            return self._assemble([self.parts[0].solve(x0, t0_s, p)])
         if self.pool is not None:
             results = self.pool.solve(x0, t0_s, p)
         else:
@@ -558,7 +571,17 @@ class MpcNlp:
             if failure is not None:
                 raise failure
             results = [solved[i] for i in range(len(self.parts))]
+        return self._assemble(results)
 
+    def _assemble(self, results: list[NlpResult]) -> MpcResult:
+        """One result of the whole problem from its agents' results (in the order of the parts)."""
+        pr, n = self.problem, self.problem.n_intervals
+        if not self.subproblems:
+            res = results[0]
+            return MpcResult(
+                res.status, res.return_status, res.x, res.w, res.u, res.objective, res.iterations, [res], res.end_time_s
+            )
+        x, w, u = np.empty((n + 1, pr.nx)), np.empty((n, pr.nw)), np.empty((n, pr.nu))
         objective, iterations, status, messages = 0.0, 0, "ok", []
         for sub, res in zip(self.subproblems, results):
             x[:, sub.states], w[:, sub.modes], u[:, sub.controls] = res.x, res.w, res.u
@@ -570,3 +593,17 @@ class MpcNlp:
                 messages.append(f"{sub.agent.name}: {res.return_status}")
         return_status = "; ".join(messages) or results[0].return_status
         return MpcResult(status, return_status, x, w, u, objective, iterations, results)
+
+    def solve_fixed(self, x0: np.ndarray, t0_s: float, p: np.ndarray, w: np.ndarray, relaxed: MpcResult) -> MpcResult:
+        """The continuous controls re-solved with the modes fixed to the binary plan ``w`` (N x nw), per
+        agent from its relaxed solution in ``relaxed`` (in this process: a pool's workers keep the
+        relaxed warm starts). An RTI part re-solves with its converged solver."""
+        x0 = np.asarray(x0, float)
+        if not self.subproblems:
+            part = getattr(self.parts[0], "converged", self.parts[0])
+            return self._assemble([part.solve_fixed(x0, t0_s, p, w, relaxed.parts[0])])
+        results = []
+        for part, sub, res in zip(self.parts, self.subproblems, relaxed.parts):
+            part = getattr(part, "converged", part)
+            results.append(part.solve_fixed(x0[sub.states], t0_s, sub.local_parameters(p), w[:, sub.modes], res))
+        return self._assemble(results)

@@ -1,5 +1,5 @@
-"""One open-loop solve (relaxed NLP + SUR, the ``sur`` backend; ``cia`` where the problem has
-continuous controls, which sur declines) per mintOC problem of the ``mintoc`` suite; extra_info
+"""One open-loop solve (relaxed NLP + SUR, the ``sur`` backend; with continuous controls re-solved
+with the rounded modes fixed) per mintOC problem of the ``mintoc`` suite; extra_info
 holds the plan's cost, switches and violation on the plant."""
 
 from __future__ import annotations
@@ -29,7 +29,7 @@ SCENARIOS = _mintoc_scenarios()
 @pytest.mark.parametrize("scenario", SCENARIOS)
 def test_bench_open_loop_sur(benchmark, scenario):
     problem = formulations.build(scenario)
-    compiled = solvers.create("cia" if problem.nu else "sur").compile(problem)
+    compiled = solvers.create("sur").compile(problem)
     traj = benchmark.pedantic(open_loop, args=(problem, compiled), rounds=3, iterations=1)
     info = bench_info(problem, traj)
     benchmark.extra_info.update(info, relaxed_cost=float(traj.relaxed_objective[0]))

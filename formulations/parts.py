@@ -39,7 +39,9 @@ class PathConstraint:
 
     ``mode`` makes it mode-dependent (a vanishing constraint): it holds only while that mode is on
     (``"name"``, or ``"group.name"`` where names repeat across groups), at the first node of every
-    interval in that mode (so not at the horizon's last node, where no interval starts). The
+    interval in that mode, the first interval's included (at the measured state: whether the mode
+    may run there is the solver's decision), and not at the horizon's last node, where no interval
+    starts. The
     transcription writes it in outer convexification form, ``w_j g >= 0`` (soft:
     ``w_j g + s >= 0``) with w_j the mode of the interval that starts at the node; the metrics
     count it where the applied plan has the mode on.

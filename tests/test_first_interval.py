@@ -192,15 +192,15 @@ def test_rounding_backends_keep_every_constraint_in_their_relaxed_solution(probl
             assert sol.w[0, 0] == 0.0, name
 
 
-def test_cia_never_rounds_a_forbidden_first_interval_in():
+@pytest.mark.parametrize("method", ["bnb", "milp"])
+def test_cia_never_rounds_a_forbidden_first_interval_in(method):
     """Climbing is allowed from t = 0.1 s, so the relaxed plan is (down, up, up, ...); with no switch
     allowed, the plan of smallest integral error climbs all along, interval 0 included, where the
     constraint forbids it: CIA rules the mode out of interval 0 and descends all along."""
     problem = curfew(start_s=0.1)
-    sol = solvers.create("cia", max_switches=0).compile(problem).solve(problem.x0, 0.0, problem.p_default)
+    cia = solvers.create("cia", max_switches=0, method=method)
+    sol = cia.compile(problem).solve(problem.x0, 0.0, problem.p_default)
     np.testing.assert_allclose(sol.w_rel[:5, 0], [0, 1, 1, 1, 1], atol=1e-6)
     assert sol.status == "ok"
     assert list(sol.w[:, 0]) == [0.0] * 6
-    assert metrics(problem, open_loop(problem, solvers.create("cia", max_switches=0).compile(problem)))[
-        "max_violation"
-    ] == pytest.approx(0.0, abs=1e-12)
+    assert metrics(problem, open_loop(problem, cia.compile(problem)))["max_violation"] == pytest.approx(0.0, abs=1e-12)

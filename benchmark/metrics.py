@@ -71,16 +71,23 @@ def _node_durations(problem: Problem, traj: Trajectory, n_nodes: int) -> np.ndar
 def trajectory_cost(problem: Problem, traj: Trajectory, soft: np.ndarray) -> float:
     """Eq. (10) over the trajectory: the plant's stage-cost integrals plus dt * P * max(0, -g)^2 at
     every sample of an interval (ground-truth parameters); in open loop, like the OCP, also at the
-    last node, plus the terminal cost."""
-    n = len(traj.w) + (1 if traj.mode == "open_loop" else 0)  # the OCP penalises node N too
+    last node, plus the terminal cost (not for a run that stopped before the horizon's end)."""
+    ocp_end = _reaches_ocp_end(traj)
+    n = len(traj.w) + (1 if ocp_end else 0)  # the OCP penalises node N too
     weights = problem.slack_weights
     per_node = np.maximum(0.0, -soft[:n]) ** 2 @ weights if weights.size else np.zeros(n)
     h = _node_durations(problem, traj, n)
     penalty = _dt(problem, traj) * float(per_node.sum()) if h is None else float(h @ per_node)
     cost = float(traj.stage_cost.sum()) + penalty
-    if traj.mode == "open_loop":
+    if ocp_end:
         cost += float(problem.terminal_cost_function(traj.x[-1], traj.p_true[-1], traj.t_s[-1]))
     return cost
+
+
+def _reaches_ocp_end(traj: Trajectory) -> bool:
+    """An open-loop run that applied its whole plan: the OCP's own end (terminal cost and
+    constraints) is its last state."""
+    return traj.mode == "open_loop" and not traj.stopped
 
 
 def _labels(name: str, rows: int) -> list[str]:
@@ -115,7 +122,7 @@ def violations(
         labels += [f"{side}[{name}]" for name, b in zip(problem.control_names, bounded) if b]
     path = np.hstack([c.reshape(len(traj.t_s), -1) for c in columns]) + 0.0  # + 0.0: no -0.0
     terminal, terminal_labels = np.zeros(0), []
-    if traj.mode == "open_loop" and problem.terminal_constraints:  # the OCP's own end, not the run's
+    if _reaches_ocp_end(traj) and problem.terminal_constraints:  # the OCP's own end, not the run's
         g_t = np.asarray(problem.terminal_constraint_function(traj.x[-1], traj.p_true[-1], traj.t_s[-1])).ravel()
         terminal = np.maximum(0.0, -g_t) + 0.0
         terminal_labels = [
@@ -170,5 +177,6 @@ def metrics(problem: Problem, traj: Trajectory) -> dict:
     if traj.mode == "open_loop" and np.isfinite(traj.relaxed_objective).any():
         relaxed = float(traj.relaxed_objective[0])
         row["relaxed_cost"] = relaxed
-        row["gap"] = (row["cost"] - relaxed) / max(abs(row["cost"]), 1e-12)
+        if _reaches_ocp_end(traj):  # a plan applied in part has no cost to compare with the OCP's
+            row["gap"] = (row["cost"] - relaxed) / max(abs(row["cost"]), 1e-12)
     return row

@@ -31,7 +31,7 @@ from solvers.registry import PluginError
 
 from .inputs import MAX_NAME_CHARS
 from .metrics import metrics
-from .simulate import MODES, NoPlanError, closed_loop, open_loop, worst_status
+from .simulate import MODES, NoPlanError, PlantStateError, Trajectory, closed_loop, open_loop, worst_status
 from .suite import Suite
 
 
@@ -204,6 +204,18 @@ def seed_everything(solver: solvers.Solver, seed: int) -> None:
     np.random.seed(seed % 2**32)
 
 
+def _record(row: dict, problem: Problem, traj: Trajectory) -> pd.DataFrame:
+    """The run's metrics, status (the worst of its steps) and first failed step into ``row``;
+    returns its trajectory as a frame."""
+    row.update(metrics(problem, traj))
+    row["status"] = worst_status(traj.step_status)
+    failed = [(t, s, m) for t, s, m in zip(traj.t_s, traj.step_status, traj.step_message) if s != "ok"]
+    if failed:
+        t, s, m = failed[0]
+        row["error"] = f"{len(failed)} of {traj.n_steps} steps not ok; first at t = {t:.2f} s: {s} {m}".strip()
+    return traj.to_frame(problem)
+
+
 def run_case(case: Case, problem: Problem | None = None) -> tuple[dict, pd.DataFrame | None]:
     """Run one case in this process; always returns a row (status error with the message if
     anything failed). The harness calls it inside a worker process (:mod:`benchmark.executor`)."""
@@ -225,14 +237,14 @@ def run_case(case: Case, problem: Problem | None = None) -> tuple[dict, pd.DataF
         start = time.perf_counter()
         compiled = solver.compile(problem)
         compile_s = row["compile_s"] = time.perf_counter() - start
-        traj = (closed_loop if case.mode == "closed_loop" else open_loop)(problem, compiled, compile_s=compile_s)
-        row.update(metrics(problem, traj))
-        row["status"] = worst_status(traj.step_status)
-        failed = [(t, s, m) for t, s, m in zip(traj.t_s, traj.step_status, traj.step_message) if s != "ok"]
-        if failed:
-            t, s, m = failed[0]
-            row["error"] = f"{len(failed)} of {traj.n_steps} steps not ok; first at t = {t:.2f} s: {s} {m}".strip()
-        frame = traj.to_frame(problem)
+        try:
+            traj = (closed_loop if case.mode == "closed_loop" else open_loop)(problem, compiled, compile_s=compile_s)
+        except PlantStateError as exc:  # stopped: the steps before are the run's
+            frame = _record(row, problem, exc.trajectory)
+            row["status"] = "error"
+            row["error"] = "; ".join(filter(None, [str(exc), row["error"]]))
+        else:
+            frame = _record(row, problem, traj)
     except NoPlanError as exc:  # e.g. infeasible or timed out on the first step: the solver's verdict
         row["status"] = exc.status
         row["error"] = str(exc)

@@ -27,6 +27,7 @@ from solvers.base import STATUSES, Compiled, Solution
 __all__ = [
     "MODES",
     "NoPlanError",
+    "PlantStateError",
     "Trajectory",
     "closed_loop",
     "open_loop",
@@ -48,6 +49,16 @@ class NoPlanError(MiocpBenchError, RuntimeError):
     def __init__(self, message: str, status: str = "error"):
         super().__init__(message)
         self.status = status
+
+
+class PlantStateError(MiocpBenchError, RuntimeError):
+    """The simulated plant state turned NaN or inf: the run stopped there. The message names the
+    states, the sample and its time; ``trajectory`` holds what the run did before (every state
+    finite), so that its row still has the metrics of those steps."""
+
+    def __init__(self, message: str, trajectory: Trajectory):
+        super().__init__(message)
+        self.trajectory = trajectory
 
 
 @dataclass
@@ -78,6 +89,8 @@ class Trajectory:
     interval_s: np.ndarray | None = None
     """The durations of an open-loop plan's intervals where the solver chose them (``Solution.interval_s``,
     switching-time optimisation); None: every interval lasts ``dt_s``."""
+    stopped: str = ""
+    """Why the run ended before its end (the plant state turned non-finite), "" when it ran to the end."""
 
     @property
     def n_steps(self) -> int:
@@ -202,6 +215,30 @@ class _Recorder:
         self.stage_cost.append(float(q[0]))
         return x_next
 
+    def truncate(self, intervals: int, steps: int) -> None:
+        """Keep the first ``intervals`` intervals (with their states, one more) and ``steps`` solves."""
+        for rows in (self.w, self.u, self.p, self.stage_cost):
+            del rows[intervals:]
+        for rows in (self.x, self.t, self.p_true):
+            del rows[intervals + 1 :]
+        for rows in (self.step_ms, self.status, self.message, self.extra, self.w_rel, self.eta, self.relaxed):
+            del rows[steps:]
+
+    def non_finite(self, x_next: np.ndarray, k: int, t_next_s: float, steps: int) -> str:
+        """If the state after interval ``k`` (at sample k + 1, ``t_next_s``) is NaN or inf: the
+        records cut back to the ``k`` intervals and ``steps`` solves before, and the message naming
+        the states; else ""."""
+        bad = ~np.isfinite(x_next)
+        if not bad.any():
+            return ""
+        names = ", ".join(f"{n} = {v}" for n, v, b in zip(self.problem.state_names, x_next, bad) if b)
+        self.truncate(k, steps)
+        kept = f"the {k} interval{'s' if k > 1 else ''} before {'are' if k > 1 else 'is'} kept" if k else "none before"
+        return (
+            f"the plant state turned non-finite at sample {k + 1} (t = {t_next_s:.3f} s), integrating the "
+            f"plan from t = {self.t[-1]:.3f} s: {names}; the run stopped there ({kept})"
+        )
+
     def solve(
         self, compiled: Compiled, x: np.ndarray, t_s: float, p: np.ndarray, fallback: np.ndarray | None
     ) -> tuple[np.ndarray, np.ndarray]:
@@ -311,6 +348,11 @@ def closed_loop(
         rec.w.append(w0)
         rec.u.append(u0)
         x = rec.advance(plant, x, w0, u0, p, t, dt)
+        stopped = rec.non_finite(x, k, t + dt, steps=k)
+        if stopped:
+            traj = rec.trajectory("closed_loop", compile_s)
+            traj.stopped = stopped
+            raise PlantStateError(stopped, traj)
     return rec.trajectory("closed_loop", compile_s)
 
 
@@ -346,6 +388,7 @@ def open_loop(
     chosen = rec.last.interval_s if rec.last is not None else None  # a plan of unequal intervals (sto)
     durations = np.full(problem.n_intervals, dt) if chosen is None else np.asarray(chosen, float)
     times = t0_s + (np.arange(problem.n_intervals + 1) * dt if chosen is None else np.r_[0.0, np.cumsum(durations)])
+    stopped = ""
     for k in range(problem.n_intervals + 1):
         t = float(times[k])
         rec.x.append(x)
@@ -357,11 +400,18 @@ def open_loop(
         rec.w.append(w_plan[k])
         rec.u.append(u_plan[k])
         x = rec.advance(plant, x, w_plan[k], u_plan[k], p, t, float(durations[k]))
+        stopped = rec.non_finite(x, k, float(times[k + 1]), steps=1)
+        if stopped:
+            break
     traj = rec.trajectory("open_loop", compile_s)
+    n = len(traj.w)  # the plan's intervals applied (fewer if the plant state turned non-finite)
     traj.dt_s = dt if chosen is None else float(durations.mean())
-    traj.interval_s = None if chosen is None else durations
+    traj.interval_s = None if chosen is None else durations[:n]
     if rec.last is not None and rec.last.w_rel is not None:
-        traj.w_rel = np.asarray(rec.last.w_rel, float).reshape(problem.n_intervals, problem.nw)
+        traj.w_rel = np.asarray(rec.last.w_rel, float).reshape(problem.n_intervals, problem.nw)[:n]
+    if stopped:
+        traj.stopped = stopped
+        raise PlantStateError(stopped, traj)
     return traj
 
 

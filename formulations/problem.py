@@ -42,7 +42,7 @@ def mode_changes(active: np.ndarray, previous: np.ndarray | int | None = None) -
     With ``previous`` (the mode before interval 0, one per column) k = 0 counts too."""
     active = np.asarray(active)
     squeeze = active.ndim == 1
-    active = active.reshape(len(active), -1)
+    active = active[:, None] if squeeze else active.reshape(len(active), -1) if active.ndim != 2 else active
     if previous is not None:
         active = np.vstack([np.broadcast_to(np.asarray(previous), (1, active.shape[1])), active])
     counts = (np.diff(active, axis=0) != 0).sum(axis=0) if len(active) > 1 else np.zeros(active.shape[1], np.int64)

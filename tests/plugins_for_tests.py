@@ -303,3 +303,34 @@ class HintedUnavailableSolver(UnavailableSolver):
 def needs_a_horizon(horizon_s: float, n_intervals: int = 6):
     """A builder with a required option."""
     return small_problem(n_intervals, horizon_s=horizon_s)
+
+
+def geared_vehicle(n_intervals: int = 6, horizon_s: float = 0.6, v0_mps: float = 0.5, gear1_top_mps: float = 1.0):
+    """A vehicle in gear1, gear2 or braking: position_m' = velocity_mps, velocity_mps' = the mode's
+    acceleration minus a drag of 0.1 sqrt(velocity_mps), which is NaN once the velocity is negative
+    (braking through a standstill turns the plant state NaN; a negative v0_mps fails the build's
+    check at x0). gear1's top speed is a vanishing constraint: it holds only in gear1."""
+    import casadi as ca
+
+    from formulations import ModeGroup, PathConstraint, Problem
+
+    x, w, t = ca.SX.sym("x", 2), ca.SX.sym("w", 3), ca.SX.sym("t")
+    return Problem(
+        name="geared_vehicle",
+        scenario="geared_vehicle",
+        x=x,
+        w=w,
+        t=t,
+        drift=ca.vertcat(x[1], -0.1 * ca.sqrt(x[1])),
+        mode_dynamics=[ca.vertcat(0, 1.0), ca.vertcat(0, 0.5), ca.vertcat(0, -2.0)],
+        mode_groups=[ModeGroup("gear", ("gear1", "gear2", "brake"))],
+        state_names=["position_m", "velocity_mps"],
+        x0=[0.0, v0_mps],
+        path_constraints=[PathConstraint("gear1_top_speed", gear1_top_mps - x[1], mode="gear1")],
+        stage_cost=(x[0] - 1.0) ** 2,
+        horizon_s=horizon_s,
+        n_intervals=n_intervals,
+        integrator="euler",
+        plant_integrator="euler",
+        plant_substeps=1,
+    )

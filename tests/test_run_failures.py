@@ -1,0 +1,79 @@
+"""A run whose plant state turns NaN part way: what the row, the stored trajectory and the exit
+code of ``run`` say."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pandas as pd
+import pytest
+
+import solvers
+from benchmark.runner import Case, run_case
+from benchmark.simulate import PlantStateError, closed_loop, open_loop
+from plugins_for_tests import geared_vehicle
+from tests_helpers import run_cli
+
+VEHICLE = "plugins_for_tests:geared_vehicle"
+DT_S = 0.1
+
+
+def braking_by_hand(v0_mps: float = 0.5) -> tuple[np.ndarray, np.ndarray]:
+    """geared_vehicle braking, Euler by hand: the (position, velocity) nodes until the first one whose
+    velocity is negative (the next one's drag is sqrt of a negative number), and the stage-cost
+    integrals dt (position - 1)^2 of the intervals before it."""
+    nodes = [(0.0, v0_mps)]
+    while nodes[-1][1] >= 0:
+        position, velocity = nodes[-1]
+        nodes.append((position + DT_S * velocity, velocity + DT_S * (-2.0 - 0.1 * np.sqrt(velocity))))
+    x = np.array(nodes)
+    return x, DT_S * (x[:-1, 0] - 1.0) ** 2
+
+
+@pytest.mark.parametrize("simulate", [closed_loop, open_loop])
+def test_a_plant_state_turning_nan_stops_the_run_naming_the_state_and_keeps_the_steps_before(simulate):
+    problem = geared_vehicle()
+    x, stage_cost = braking_by_hand()
+    assert len(x) == 4  # v = 0.5, 0.29, 0.088, -0.115: the state after the fourth interval is NaN
+    with pytest.raises(PlantStateError) as info:
+        simulate(problem, solvers.create("fixed", mode="brake").compile(problem))
+    message = str(info.value)
+    assert "velocity_mps = nan" in message and "position_m" not in message  # only the state that is NaN
+    assert "at sample 4 (t = 0.400 s)" in message and "from t = 0.300 s" in message
+    assert "the run stopped there (the 3 intervals before are kept)" in message
+    traj = info.value.trajectory
+    np.testing.assert_allclose(traj.x, x, rtol=1e-12)
+    np.testing.assert_allclose(traj.t_s, [0.0, 0.1, 0.2, 0.3], atol=1e-12)
+    np.testing.assert_allclose(traj.stage_cost, stage_cost, rtol=1e-12)
+    assert traj.w.shape == (3, 3) and (traj.w[:, 2] == 1).all()
+    assert traj.n_steps == (3 if simulate is closed_loop else 1)
+    assert traj.stopped == message
+
+
+def test_the_row_of_a_run_stopped_by_a_nan_state_is_an_error_with_the_metrics_of_its_steps():
+    row, frame = run_case(Case(VEHICLE, "fixed", {"mode": "brake"}))
+    x, stage_cost = braking_by_hand()
+    assert row["status"] == "error" and row["error"].startswith("the plant state turned non-finite at sample 4")
+    assert row["n_steps"] == 3 and np.isfinite(row["mean_step_ms"])
+    assert row["cost"] == pytest.approx(stage_cost.sum(), rel=1e-12)
+    assert row["max_violation"] == 0.0 and row["switches"] == 0  # gear1's top speed does not hold in brake
+    np.testing.assert_allclose(frame[["position_m", "velocity_mps"]].to_numpy(), x, rtol=1e-12)
+    assert list(frame["step_status"]) == ["ok", "ok", "ok", ""]  # the last row holds the final state only
+
+
+def test_a_nan_plant_state_in_a_suite_is_an_error_row_with_its_trajectory_and_exit_code_1(tmp_path):
+    out = tmp_path / "out"
+    proc = run_cli(
+        "run", "--scenario", VEHICLE, "--solver", "fixed[mode=brake]", "--solver", "fixed[mode=gear2]",
+        "--out", str(out), "--json", "--no-report",
+    )  # fmt: skip
+    assert proc.returncode == 1, proc.stderr
+    assert "1 of 2 runs failed" in proc.stderr and "Traceback" not in proc.stderr
+    rows = {json.loads(r["options"])["mode"]: r for r in map(json.loads, proc.stdout.splitlines())}
+    assert rows["gear2"]["status"] == "ok" and rows["gear2"]["n_steps"] == 6
+    brake = rows["brake"]
+    assert brake["status"] == "error" and brake["n_steps"] == 3
+    assert "velocity_mps = nan" in brake["error"] and "t = 0.400 s" in brake["error"]
+    stored = pd.read_parquet(out / "trajectories" / f"{brake['run_id']}.parquet")
+    np.testing.assert_allclose(stored["velocity_mps"], braking_by_hand()[0][:, 1], rtol=1e-12)

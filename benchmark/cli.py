@@ -33,7 +33,7 @@ from .lock import FolderBusy, FolderLock
 from .metadata import invocation, now_iso, record
 from .plan import RunPlan
 from .progress import Progress
-from .runner import Case, file_name_part, run_case
+from .runner import Case, build_problem, file_name_part, run_case
 from .show import describe
 from .simulate import MODES
 from .storage import CorruptResults, ResultsStore, atomic_write_text, check_folder, json_default, normalise
@@ -405,12 +405,16 @@ def _cmd_solve(args: argparse.Namespace) -> int:
         scenario, scenario_options = _solve_scenario(args)
         name, options = solvers.parse_spec(args.solver)
         check_solver_spec(args.solver, "--solver")
-        problem = formulations.get(scenario).build(scenario_options)
-    except ProblemPluginError:
-        problem = None  # a broken problem plugin: run_case below gives its error row
     except (ProblemError, SolverError, SuiteError) as exc:
         raise UsageError(str(exc)) from None
-    row, _ = run_case(Case(scenario, name, options, "open_loop", 0, scenario_options), problem)
+    case = Case(scenario, name, options, "open_loop", 0, scenario_options)
+    try:
+        problem = build_problem(case)
+    except ProblemPluginError:
+        problem = None  # a broken problem plugin: run_case below gives its error row
+    except ProblemError as exc:  # it names the scenario and its options
+        raise UsageError(str(exc)) from None
+    row, _ = run_case(case, problem)
     if args.json:
         print(_json_row(row))
     else:

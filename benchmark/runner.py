@@ -109,10 +109,17 @@ def _scenario_entry(entry: ScenarioEntry) -> tuple[str, dict[str, Any]]:
 
 def _expansion_problem(name: str, options: dict[str, Any]) -> Problem | None:
     """The problem solvers expand their options on (``fixed``: one run per mode); None for a
-    broken plugin (its runs become error rows). A ProblemError is the user's: raised."""
+    scenario that does not build, a broken plugin or a builder whose problem fails its checks (its
+    runs become error rows that say why, the other scenarios run). An unknown name, an unknown
+    option or a value of the wrong type is the user's: a ProblemError, raised."""
     try:
-        return formulations.get(name).build(options, seed=0)
+        scenario = formulations.get(name)
     except ProblemPluginError:
+        return None
+    scenario.check_options(options)
+    try:
+        return scenario.build(options, seed=0)
+    except ProblemError:
         return None
 
 
@@ -167,8 +174,13 @@ def suite_cases(suite: Suite) -> list[Case]:
 
 def build_problem(case: Case) -> Problem:
     """The case's problem with its options; a seeded scenario (a generated one) is built with the
-    case's seed unless its options give one."""
-    return formulations.get(case.scenario).build(case.scenario_options, seed=case.seed)
+    case's seed unless its options give one. A ProblemError names the scenario and its options."""
+    try:
+        return formulations.get(case.scenario).build(case.scenario_options, seed=case.seed)
+    except ProblemPluginError:
+        raise  # it names the scenario, its options and where it comes from
+    except ProblemError as exc:
+        raise ProblemError(f"scenario {case.scenario_label} does not build: {exc}") from None
 
 
 def _family(scenario: str) -> str:

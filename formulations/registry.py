@@ -43,7 +43,7 @@ from typing import Any
 from .errors import MiocpBenchError
 from .limits import check_builder_options
 from .problem import Problem, ProblemError
-from .spec import SpecError, convert, option_text, parse_spec
+from .spec import SpecError, convert, option_text, parse_spec, spec_label
 
 GROUP = "miocp_bench.problems"
 BUILTIN_SOURCE = "miocp-bench"
@@ -187,17 +187,18 @@ class Scenario:
         kwargs = {**self.fixed, **self.check_options(options or {})}
         if seed is not None and self.seeded:
             kwargs.setdefault("seed", seed)
+        label = spec_label(self.name, options)
         try:
             problem = self.builder(**kwargs)
         except ProblemError:
             raise
         except Exception as exc:  # noqa: BLE001 - the plugin's failure, whatever it is
             raise ProblemPluginError(
-                f"scenario {self.name!r} ({self.source}) failed to build: {type(exc).__name__}: {exc}"
+                f"scenario {label!r} ({self.source}) failed to build: {type(exc).__name__}: {exc}"
             ) from None
         if not isinstance(problem, Problem):
             raise ProblemPluginError(
-                f"scenario {self.name!r} ({self.source}) returned {type(problem).__name__}, not a formulations.Problem"
+                f"scenario {label!r} ({self.source}) returned {type(problem).__name__}, not a formulations.Problem"
             )
         return problem
 

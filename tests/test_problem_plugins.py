@@ -183,8 +183,7 @@ def test_list_warns_about_broken_problem_plugins_and_run_gives_their_error_rows(
         ("egerstedt[n_intervals=many]", ["--scenario", "n_intervals: 'many' is not a valid int"]),
         ("egerstedt[n_intervals=3", ["--scenario", "is not NAME or NAME[key=value,...]"]),
         ("no_such_module_here:build", ["--scenario", "could not be imported"]),
-        ("egerstedt[n_intervals=0]", ["n_intervals: must be an integer >= 1"]),  # the Problem's own check
-    ],
+    ],  # a value its Problem's own check refuses (n_intervals=0) is an error row: tests/test_run_failures.py
 )
 def test_bad_scenario_specs_exit_2_with_one_line(scenario, words, tmp_path):
     proc = run_cli("run", "--scenario", scenario, "--solver", "fixed", "--out", str(tmp_path / "out"))

@@ -1,5 +1,5 @@
-"""A run whose plant state turns NaN part way: what the row, the stored trajectory and the exit
-code of ``run`` say."""
+"""A run whose plant state turns NaN part way, and a scenario that does not build: what the rows,
+the stored trajectory and the exit code of ``run`` say."""
 
 from __future__ import annotations
 
@@ -10,8 +10,9 @@ import pandas as pd
 import pytest
 
 import solvers
-from benchmark.runner import Case, run_case
+from benchmark.runner import Case, expand, run_case
 from benchmark.simulate import PlantStateError, closed_loop, open_loop
+from formulations import ProblemError
 from plugins_for_tests import geared_vehicle
 from tests_helpers import run_cli
 
@@ -77,3 +78,46 @@ def test_a_nan_plant_state_in_a_suite_is_an_error_row_with_its_trajectory_and_ex
     assert "velocity_mps = nan" in brake["error"] and "t = 0.400 s" in brake["error"]
     stored = pd.read_parquet(out / "trajectories" / f"{brake['run_id']}.parquet")
     np.testing.assert_allclose(stored["velocity_mps"], braking_by_hand()[0][:, 1], rtol=1e-12)
+
+
+def test_a_scenario_that_does_not_build_is_one_error_row_per_solver_and_the_others_run(tmp_path):
+    """The Problem's own check (NaN at x0, N < 1) fails in the builder: that scenario's runs are
+    error rows naming it with its options; the other scenario runs; ``run`` exits 1."""
+    out = tmp_path / "out"
+    proc = run_cli(
+        "run", "--scenario", f"{VEHICLE}[v0_mps=-0.1]", "--scenario", "egerstedt[n_intervals=0]",
+        "--scenario", VEHICLE, "--solver", "fixed[mode=gear1]", "--solver", "fixed[mode=gear2]",
+        "--mode", "open_loop", "--out", str(out), "--json", "--no-report",
+    )  # fmt: skip
+    assert proc.returncode == 1, proc.stderr
+    assert "4 of 6 runs failed" in proc.stderr and "Traceback" not in proc.stderr
+    rows = [json.loads(line) for line in proc.stdout.splitlines()]
+    by_scenario: dict[str, list[dict]] = {}
+    for row in rows:
+        by_scenario.setdefault(f"{row['scenario']} {row['scenario_options']}", []).append(row)
+    nan_at_x0 = by_scenario[f'{VEHICLE} {{"v0_mps": -0.1}}']
+    assert sorted(r["options"] for r in nan_at_x0) == ['{"mode": "gear1"}', '{"mode": "gear2"}']
+    for row in nan_at_x0:
+        assert row["status"] == "error"
+        assert (
+            f"scenario {VEHICLE}[v0_mps=-0.1] does not build: mode_dynamics: evaluate to NaN or inf at x0"
+            in (row["error"])
+        )
+    zero = by_scenario['egerstedt {"n_intervals": 0}']
+    assert len(zero) == 2 and all(r["status"] == "error" for r in zero)
+    assert all("scenario egerstedt[n_intervals=0] does not build: n_intervals: must be" in r["error"] for r in zero)
+    good = by_scenario[f"{VEHICLE} {{}}"]
+    assert [r["status"] for r in good] == ["ok", "ok"] and all(r["n_steps"] == 1 for r in good)
+
+
+def test_expand_keeps_the_runs_of_a_scenario_that_does_not_build_and_still_refuses_unknown_options():
+    cases = expand([(VEHICLE, {"v0_mps": -0.1}), (VEHICLE, {})], ["fixed"], "open_loop")
+    by_scenario = [(c.scenario_options, c.options) for c in cases]
+    assert by_scenario == [  # fixed: one run per mode where the problem builds, one run where it does not
+        ({"v0_mps": -0.1}, {}),
+        ({}, {"mode": "gear1"}),
+        ({}, {"mode": "gear2"}),
+        ({}, {"mode": "brake"}),
+    ]
+    with pytest.raises(ProblemError, match="v0_mpz: unknown option"):
+        expand([(VEHICLE, {"v0_mpz": 1.0})], ["fixed"])

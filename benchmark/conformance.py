@@ -402,7 +402,7 @@ def check_closed_loop(
     except Exception as exc:  # noqa: BLE001 - NoPlanError or a crash: the breach is the message
         raise AssertionError(f"closed loop: {type(exc).__name__}: {exc}") from exc
     assert traj.n_steps == CLOSED_LOOP_STEPS, f"closed loop: {traj.n_steps} steps, expected {CLOSED_LOOP_STEPS}"
-    bad = [(round(t, 3), s, m) for t, s, m in zip(traj.t_s, traj.step_status, traj.step_message) if s not in PLANNED]
+    bad = traj.steps_without_plan(PLANNED)
     assert not bad, f"closed loop: steps without a plan (t_s, status, message): {bad}"
     assert np.isfinite(traj.x).all(), "closed loop: the plant trajectory is not finite"
     row = metrics(problem, traj)

@@ -204,7 +204,7 @@ def check_closed_loop(spec: str) -> None:
         traj = closed_loop(problem, compiled, t_final_s=steps * problem.dt_s)
     except Exception as exc:  # noqa: BLE001 - the breach is the message
         raise AssertionError(f"{spec}: closed loop with {name}: {type(exc).__name__}: {exc}") from exc
-    bad = [(round(t, 3), s, m) for t, s, m in zip(traj.t_s, traj.step_status, traj.step_message) if s not in PLANNED]
+    bad = traj.steps_without_plan(PLANNED)
     assert not bad, f"{spec}: closed loop with {name}: steps without a plan: {bad}"
     assert np.isfinite(traj.x).all(), f"{spec}: closed loop with {name}: the plant trajectory is not finite"
     _finite_row(metrics(problem, traj), f"{spec}: closed loop with {name}")

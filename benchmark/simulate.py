@@ -40,6 +40,10 @@ MODES = ("closed_loop", "open_loop")
 """How a case runs: closed-loop MPC (:func:`closed_loop`) or one open-loop solve (:func:`open_loop`)."""
 
 SEVERITY = {"ok": 0, "limit": 1, "infeasible": 2, "timeout": 3, "error": 4}
+VERDICTS = ("infeasible", "timeout", "limit")
+"""A solver's statuses for a solve without a plan that are its verdict, not a failure: a step
+without a plan has this status (e.g. ``bnb`` stopped by a limit before any incumbent: ``limit``;
+its search proved there is none: ``infeasible``), open loop and closed loop alike."""
 
 
 class NoPlanError(MiocpBenchError, RuntimeError):
@@ -89,12 +93,24 @@ class Trajectory:
     interval_s: np.ndarray | None = None
     """The durations of an open-loop plan's intervals where the solver chose them (``Solution.interval_s``,
     switching-time optimisation); None: every interval lasts ``dt_s``."""
+    fell_back: list[bool] = field(default_factory=list)
+    """Per step: it gave no plan of its own (its status says why), the previous plan, shifted, was applied."""
     stopped: str = ""
     """Why the run ended before its end (the plant state turned non-finite), "" when it ran to the end."""
 
     @property
     def n_steps(self) -> int:
         return len(self.step_ms)
+
+    def steps_without_plan(self, planned: tuple[str, ...] = ("ok", "limit")) -> list[tuple[float, str, str]]:
+        """(t_s to the ms, status, message) of every step whose status is not in ``planned`` or
+        that gave no plan of its own (the previous one applied)."""
+        fell_back = self.fell_back or [False] * self.n_steps
+        return [
+            (round(float(t), 3), s, m)
+            for t, s, m, back in zip(self.t_s, self.step_status, self.step_message, fell_back)
+            if back or s not in planned
+        ]
 
     def node_controls(self, problem: Problem) -> np.ndarray:
         """Controls at each sample time: those of the interval starting there, the last one repeated."""
@@ -205,6 +221,7 @@ class _Recorder:
         self.problem = problem
         self.x, self.t, self.w, self.w_rel, self.u, self.p, self.p_true = [], [], [], [], [], [], []
         self.step_ms, self.status, self.message, self.eta, self.relaxed = [], [], [], [], []
+        self.fell_back: list[bool] = []  # per step: no plan of its own, the previous one applied
         self.last: Solution | None = None
         self.stage_cost: list[float] = []
         self.extra: list[dict] = []  # per step, what a solver reports beyond the contract (nodes, gap, bound)
@@ -221,7 +238,8 @@ class _Recorder:
             del rows[intervals:]
         for rows in (self.x, self.t, self.p_true):
             del rows[intervals + 1 :]
-        for rows in (self.step_ms, self.status, self.message, self.extra, self.w_rel, self.eta, self.relaxed):
+        per_step = (self.step_ms, self.status, self.message, self.fell_back, self.extra, self.w_rel, self.eta)
+        for rows in (*per_step, self.relaxed):
             del rows[steps:]
 
     def non_finite(self, x_next: np.ndarray, k: int, t_next_s: float, steps: int) -> str:
@@ -254,20 +272,22 @@ class _Recorder:
         self.step_ms.append(1e3 * (time.perf_counter() - start))
         self.last = sol
         nw = self.problem.nw
-        if breach:
+        if breach:  # the solver's own verdict (infeasible, timeout, limit) if it gave one, in both modes
+            status = sol.status if sol is not None and sol.status in VERDICTS else "error"
             if fallback is None:
-                status = sol.status if sol is not None and sol.status in ("infeasible", "timeout", "limit") else "error"
                 raise NoPlanError(
                     f"step at t = {t_s:.3f} s gave no plan and there is none to fall back on: {breach}", status
                 )
-            self.status.append("error")
-            self.message.append(breach)
+            self.status.append(status)
+            self.fell_back.append(True)
+            self.message.append(f"{breach}; the previous plan, shifted, was applied")
             self.extra.append({})
             self.w_rel.append(np.full(nw, np.nan))
             self.eta.append(np.nan)
             self.relaxed.append(np.nan)
             return fallback
         self.status.append(sol.status)
+        self.fell_back.append(False)
         self.message.append(sol.message)
         self.extra.append(dict(sol.extra))
         self.w_rel.append(np.asarray(sol.w_rel[0], float) if sol.w_rel is not None else np.full(nw, np.nan))
@@ -293,6 +313,7 @@ class _Recorder:
             step_ms=np.asarray(self.step_ms, float),
             step_status=self.status,
             step_message=self.message,
+            fell_back=list(self.fell_back),
             eta=np.asarray(self.eta, float),
             relaxed_objective=np.asarray(self.relaxed, float),
             compile_s=compile_s,

@@ -65,6 +65,8 @@ class _Plan(Compiled):
             w = np.tile(pr.modes_to_w([len(g.modes) - 1 for g in pr.mode_groups]), (pr.n_intervals, 1))
         if self.bend == "mutates":
             x0[...] = 0.0
+        if self.bend == "limit_later" and t0_s > 0:  # no plan, a verdict: the later steps fall back
+            return Solution("limit", np.full_like(w, np.nan), u, message="no incumbent")
         return Solution("success" if self.bend == "status" else "ok", w, u)
 
 
@@ -101,6 +103,7 @@ BROKEN = [
     (_solver("relaxed"), check_solve_twice, "not binary"),
     (_solver("status"), check_solve_twice, "status 'success' is not one of"),
     (_solver("keeps_state"), check_reset, "after reset"),
+    (_solver("limit_later"), check_closed_loop, r"steps without a plan.*'limit'.*no incumbent.*previous plan"),
     (_solver("mutates"), check_solve_twice, "modified its x0 or p"),
     (_solver("caps", capabilities={"open_loop": True}), check_solver_class, "not a solvers.base.Capabilities"),
     (_solver("required", Options=_Required), check_solver_class, r"Options\(\) must construct"),

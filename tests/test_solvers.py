@@ -11,7 +11,8 @@ import pytest
 import formulations
 import solvers
 from benchmark.runner import Case, expand, run_case
-from benchmark.simulate import closed_loop, open_loop
+from benchmark.simulate import NoPlanError, closed_loop, open_loop, worst_status
+from formulations import PathConstraint
 from formulations.problem import ProblemError
 from solvers.base import SolverError
 from solvers.rounding import is_sos1, sur_error_bound
@@ -247,3 +248,48 @@ def test_bad_input_to_a_simulated_warm_start_is_named_and_keeps_the_warm_start(s
             compiled.solve(bad_x0, 0.2, bad_p)
     again = compiled.solve(x0 + 0.1, 0.2, p)
     assert first.status == again.status == "ok"
+
+
+def banded_toy(band_from_s: float = 1.5):
+    """toy_problem whose x must stay in [0, 0.01] from ``band_from_s`` on. A relaxed plan can (w_up =
+    0.25 holds x still), no mode plan can: every interval moves x by +0.3 or -0.1, so two nodes in
+    the band in a row are out of reach. Horizons that end before the band have plans."""
+    import casadi as ca
+
+    problem = toy_problem()
+    x, on = problem.x, problem.t >= band_from_s
+    band = [
+        PathConstraint("band_floor", ca.if_else(on, x, 1.0)),
+        PathConstraint("band_ceiling", ca.if_else(on, 0.01 - x, 1.0)),
+    ]
+    return problem.with_changes(path_constraints=band)
+
+
+@pytest.mark.parametrize("max_nodes, verdict", [(2, "limit"), (2000, "infeasible")])
+def test_bnb_without_an_incumbent_has_one_status_open_and_closed_loop(max_nodes, verdict):
+    """Stopped by its node limit before any incumbent: limit; the search proved there is none:
+    infeasible; the same in a closed loop's step (which then applies its previous plan) as in an
+    open-loop solve from that step's state and time."""
+    problem = banded_toy()
+    traj = closed_loop(problem, solvers.create("bnb", max_nodes=max_nodes).compile(problem))
+    assert traj.n_steps == 6
+    first = traj.fell_back.index(True)
+    assert traj.t_s[first] + problem.horizon_s > 1.5 + problem.dt_s  # two band nodes in its horizon
+    assert traj.fell_back == [False] * first + [True] * (6 - first)
+    assert traj.step_status[first:] == [verdict] * (6 - first)
+    assert traj.step_message[first].endswith(
+        "(no integer-feasible plan found); the previous plan, shifted, was applied"
+    )
+    assert worst_status(traj.step_status) == verdict
+    fresh = solvers.create("bnb", max_nodes=max_nodes).compile(problem)
+    with pytest.raises(NoPlanError, match="no integer-feasible plan found") as info:
+        open_loop(problem, fresh, x0=traj.x[first], t0_s=float(traj.t_s[first]))
+    assert info.value.status == verdict
+
+
+def test_bnb_whose_root_relaxation_hits_its_iteration_limit_is_limit_in_both_modes():
+    problem = toy_problem(hard_lower=-0.05)
+    for simulate in (open_loop, closed_loop):
+        with pytest.raises(NoPlanError, match="root relaxation: Maximum_Iterations_Exceeded") as info:
+            simulate(problem, solvers.create("bnb", max_iter=1).compile(problem))
+        assert info.value.status == "limit"

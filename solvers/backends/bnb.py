@@ -107,8 +107,8 @@ class BnbCompiled(RelaxedNlpCompiled):
         guess = None if self._primal is None else nlp.shift(self._primal)
         n, nw = pr.n_intervals, pr.nw
         root = nlp.solve(x0, t0_s, p, guess=guess, w_lb=np.zeros((n, nw)), w_ub=np.ones((n, nw)))
-        if root.status != "ok":
-            status = root.status if root.status == "infeasible" else "error"
+        if root.status != "ok":  # infeasible; limit or timeout before any incumbent; else error
+            status = root.status if root.status in ("infeasible", "limit", "timeout") else "error"
             return Solution(status, np.full((n, nw), np.nan), root.u, message=f"root relaxation: {root.return_status}")
         w_sur, _ = round_plan(pr, root.w)
         incumbent = nlp.solve(x0, t0_s, p, guess=root.primal, w_lb=w_sur, w_ub=w_sur)

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from . import registry
 from .mode_rules import ModeRules
+from .parts import RuleSupervisor
 from .problem import Agent, ModeGroup, PathConstraint, Problem, ProblemError
 from .registry import ProblemPluginError, Scenario, builder, keyword_options
 
@@ -21,6 +22,7 @@ __all__ = [
     "Problem",
     "ProblemError",
     "ProblemPluginError",
+    "RuleSupervisor",
     "Scenario",
     "build",
     "builder",

@@ -123,7 +123,11 @@ def _constraints(problem: Problem) -> list[str]:
             if c.soft
             else "hard path"
         )
-        rows.append((c.name, kind, f"{c.expr.numel()} row{'s' if c.expr.numel() != 1 else ''}", "g(x, u, p, t) >= 0"))
+        holds = "g(x, u, p, t) >= 0"
+        if c.mode is not None:  # a vanishing constraint: it belongs to one mode
+            kind += f", mode {c.mode}"
+            holds += f" while {c.mode} is on"
+        rows.append((c.name, kind, f"{c.expr.numel()} row{'s' if c.expr.numel() != 1 else ''}", holds))
     for c in problem.terminal_constraints:
         rows.append(
             (c.name, "terminal", f"{c.expr.numel()} row{'s' if c.expr.numel() != 1 else ''}", "g(x(T), p) >= 0")
@@ -136,7 +140,9 @@ def _constraints(problem: Problem) -> list[str]:
         rows.append(
             ("control bounds", "bounds", f"{bounded_u} control{'s' if bounded_u > 1 else ''}", "u_lb <= u <= u_ub")
         )
-    return ["constraints (every one counts in max_violation):", *_table(rows)]
+    vanishing = any(c.mode is not None for c in problem.path_constraints)
+    counts = "every one counts in max_violation" + ("; a mode's only while it is on" if vanishing else "")
+    return [f"constraints ({counts}):", *_table(rows)]
 
 
 def _structure(problem: Problem) -> list[str]:

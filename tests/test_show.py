@@ -55,3 +55,11 @@ def test_show_in_the_cli_and_its_errors():
     assert "the mode applied in every group, by name" in proc.stdout
     assert_usage_error(run_cli("show", "no_such_thing"), ["neither a solver nor a scenario", "unknown scenario"])
     assert_usage_error(run_cli("show", "egerstedt[n_intervals=x]"), ["n_intervals: 'x' is not a valid int"])
+
+
+def test_show_says_which_mode_a_vanishing_constraint_belongs_to():
+    lines = describe_scenario("plugins_for_tests:geared_vehicle").splitlines()
+    row = next(ln for ln in lines if ln.strip().startswith("gear1_top_speed"))
+    assert row.split() == "gear1_top_speed hard path, mode gear1 1 row g(x, u, p, t) >= 0 while gear1 is on".split()
+    proc = run_cli("show", "plugins_for_tests:geared_vehicle[gear1_top_mps=2]")
+    assert proc.returncode == 0 and "hard path, mode gear1" in proc.stdout, proc.stderr

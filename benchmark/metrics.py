@@ -17,7 +17,8 @@ Everything is evaluated with the problem's own functions and the ground-truth pa
   (metre-seconds).
 - ``min_distance``: minimum of the problem's ``distance`` output (metres) where it has one.
 - ``switches``: changes of the applied mode, over all groups; ``switches_per_agent`` per group.
-- ``mean_step_ms`` / ``max_step_ms``: time of one sampling instant (all agents together).
+- ``mean_step_ms`` / ``median_step_ms`` / ``max_step_ms``: time of one sampling instant (all agents
+  together), over the run's solves (open loop: its one solve).
 """
 
 from __future__ import annotations
@@ -169,6 +170,7 @@ def metrics(problem: Problem, traj: Trajectory) -> dict:
         "min_distance": float(outputs["distance"].min()) if outputs else float("nan"),
         "eta": float(finite_eta.max()) if finite_eta.size else float("nan"),
         "mean_step_ms": float(step_ms.mean()) if step_ms.size else float("nan"),
+        "median_step_ms": float(np.median(step_ms)) if step_ms.size else float("nan"),
         "max_step_ms": float(step_ms.max()) if step_ms.size else float("nan"),
         "solve_s": float(step_ms.sum() / 1e3),
         "compile_s": float(traj.compile_s),

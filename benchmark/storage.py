@@ -63,6 +63,7 @@ RESULT_COLUMNS = [
     "min_distance",
     "eta",
     "mean_step_ms",
+    "median_step_ms",
     "max_step_ms",
     "solve_s",
     "compile_s",
@@ -73,9 +74,10 @@ RESULT_COLUMNS = [
     "error",
 ]
 """The results contract: these names are public API (docs/concepts.md, "The results contract"); readers rely on them."""
-LATER_COLUMNS = ("mode_violations",)
-"""Contract columns added in version 0.3.0: a folder written before has none, and reads (and
-resumes) with them missing, i.e. empty in its old rows."""
+LATER_COLUMNS = ("mode_violations", "median_step_ms")
+"""Contract columns added after a folder's first rows could have been written (``mode_violations``
+in 0.3.0, then ``median_step_ms``): a folder written before has none, and reads (and resumes) with
+them missing, i.e. empty in its old rows."""
 EXTRA_COLUMNS = ["run_id"]
 """Columns beyond the contract that the harness writes (``run_id`` identifies a case for --resume)."""
 INTEGER_COLUMNS = ("switches", "mode_violations", "n_steps", "seed")
@@ -89,6 +91,7 @@ FLOAT_COLUMNS = (
     "min_distance",
     "eta",
     "mean_step_ms",
+    "median_step_ms",
     "max_step_ms",
     "solve_s",
     "compile_s",

@@ -23,6 +23,7 @@ TABLE_COLUMNS = [
     "integral_violation",
     "min_distance",
     "mean_step_ms",
+    "median_step_ms",
     "max_step_ms",
 ]
 

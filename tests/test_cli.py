@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import json
 
+import numpy as np
+import pandas as pd
 import pytest
 
 from benchmark.storage import RESULT_COLUMNS, load_results
@@ -176,3 +178,21 @@ def test_a_run_whose_reader_leaves_early_still_runs_and_stores_everything(tmp_pa
     rows = load_results(tmp_path)
     assert len(rows) == 3 and first["run_id"] in set(rows["run_id"])  # logic, fixed[mode=A], fixed[mode=B]
     assert (tmp_path / "report.html").is_file() and "Traceback" not in stderr, stderr
+
+
+def test_the_run_table_shows_the_median_step_between_mean_and_max(tmp_path):
+    proc = run_cli(
+        "run", "--scenario", "plugins_for_tests:geared_vehicle", "--solver", "fixed[mode=gear2]",
+        "--out", str(tmp_path), "--no-report",
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.strip() == (tmp_path / "results.md").read_text().strip()
+    header, _, line = proc.stdout.strip().splitlines()
+    columns = [c.strip() for c in header.strip("|").split("|")]
+    assert columns[-3:] == ["mean_step_ms", "median_step_ms", "max_step_ms"]
+    cells = dict(zip(columns, (c.strip() for c in line.strip("|").split("|"))))
+    (row,) = load_results(tmp_path).to_dict("records")
+    step_ms = pd.read_parquet(tmp_path / "trajectories" / f"{row['run_id']}.parquet")["step_ms"].dropna()
+    assert len(step_ms) == row["n_steps"] == 6
+    assert row["median_step_ms"] == pytest.approx(float(np.median(step_ms)), rel=1e-12)
+    assert cells["median_step_ms"] == f"{np.median(step_ms):.4g}"

@@ -10,11 +10,13 @@ import pandas as pd
 import pytest
 
 import formulations
+import solvers
 from benchmark.executor import run_cases
 from benchmark.metrics import metrics
 from benchmark.runner import Case
-from benchmark.simulate import Trajectory, worst_status
-from benchmark.storage import RESULT_COLUMNS, ResultsStore, load_results
+from benchmark.simulate import Trajectory, closed_loop, open_loop, worst_status
+from benchmark.storage import RESULT_COLUMNS, ResultsStore, check_folder, load_results
+from tests_helpers import toy_problem
 
 
 def _static_trajectory(problem, x, w, t_s, stage_cost):
@@ -135,3 +137,34 @@ def test_a_csv_written_without_a_later_column_is_rewritten_not_appended_to(tmp_p
         store.append({"scenario": "s", "solver": "y", "status": "ok", "run_id": "r1"})
     again = pd.read_csv(tmp_path / "results.csv")
     assert list(again["run_id"]) == ["r0", "r1"] and "mode_violations" in again.columns
+
+
+def test_median_step_ms_is_the_median_of_a_closed_loops_solve_times_and_open_loops_one_solve():
+    problem = toy_problem()
+    traj = closed_loop(problem, solvers.create("fixed", mode="up").compile(problem))
+    traj.step_ms = np.array([3.0, 1.0, 10.0, 2.0, 7.0, 4.0])  # six samples, timed as given
+    row = metrics(problem, traj)
+    assert (row["mean_step_ms"], row["median_step_ms"], row["max_step_ms"]) == (4.5, 3.5, 10.0)
+    traj = open_loop(problem, solvers.create("fixed", mode="up").compile(problem))
+    row = metrics(problem, traj)
+    assert row["median_step_ms"] == row["mean_step_ms"] == row["max_step_ms"] == traj.step_ms[0] > 0
+
+
+def test_a_folder_written_without_median_step_ms_loads_with_it_empty_and_takes_new_rows(tmp_path):
+    with ResultsStore(tmp_path) as store:
+        store.append({"scenario": "s", "solver": "y", "status": "ok", "run_id": "r0", "mean_step_ms": 2.0})
+    for name, read, write in (
+        ("results.parquet", pd.read_parquet, lambda rows, path: rows.to_parquet(path, index=False)),
+        ("results.csv", pd.read_csv, lambda rows, path: rows.to_csv(path, index=False)),
+    ):
+        rows = read(tmp_path / name).drop(columns=["median_step_ms"])
+        write(rows, tmp_path / name)
+    old = load_results(tmp_path)
+    assert list(old.columns[: len(RESULT_COLUMNS)]) == RESULT_COLUMNS and np.isnan(old["median_step_ms"].item())
+    check_folder(tmp_path)  # what --resume checks
+    with ResultsStore(tmp_path) as store:
+        store.append({"scenario": "s", "solver": "y", "status": "ok", "run_id": "r1", "median_step_ms": 1.5})
+    again = load_results(tmp_path)
+    assert list(again["run_id"]) == ["r0", "r1"] and again["median_step_ms"].tolist()[1] == 1.5
+    assert np.isnan(again["median_step_ms"].tolist()[0])
+    assert "median_step_ms" in pd.read_csv(tmp_path / "results.csv").columns

@@ -305,11 +305,18 @@ def needs_a_horizon(horizon_s: float, n_intervals: int = 6):
     return small_problem(n_intervals, horizon_s=horizon_s)
 
 
-def geared_vehicle(n_intervals: int = 6, horizon_s: float = 0.6, v0_mps: float = 0.5, gear1_top_mps: float = 1.0):
+def geared_vehicle(
+    n_intervals: int = 6,
+    horizon_s: float = 0.6,
+    v0_mps: float = 0.5,
+    gear1_top_mps: float = 1.0,
+    terminal_weight: float = 0.0,
+):
     """A vehicle in gear1, gear2 or braking: position_m' = velocity_mps, velocity_mps' = the mode's
     acceleration minus a drag of 0.1 sqrt(velocity_mps), which is NaN once the velocity is negative
     (braking through a standstill turns the plant state NaN; a negative v0_mps fails the build's
-    check at x0). gear1's top speed is a vanishing constraint: it holds only in gear1."""
+    check at x0). gear1's top speed is a vanishing constraint: it holds only in gear1. Cost: the
+    integral of (position_m - 1)^2, plus terminal_weight times it at the end."""
     import casadi as ca
 
     from formulations import ModeGroup, PathConstraint, Problem
@@ -328,6 +335,7 @@ def geared_vehicle(n_intervals: int = 6, horizon_s: float = 0.6, v0_mps: float =
         x0=[0.0, v0_mps],
         path_constraints=[PathConstraint("gear1_top_speed", gear1_top_mps - x[1], mode="gear1")],
         stage_cost=(x[0] - 1.0) ** 2,
+        terminal_cost=terminal_weight * (x[0] - 1.0) ** 2,
         horizon_s=horizon_s,
         n_intervals=n_intervals,
         integrator="euler",

@@ -63,6 +63,18 @@ def test_the_row_of_a_run_stopped_by_a_nan_state_is_an_error_with_the_metrics_of
     assert list(frame["step_status"]) == ["ok", "ok", "ok", ""]  # the last row holds the final state only
 
 
+def test_an_open_loop_plan_applied_in_part_has_no_terminal_cost():
+    """The terminal cost is the OCP's end; a plan that stopped at a NaN state never got there."""
+    weighted = {"terminal_weight": 10.0}
+    row, _ = run_case(Case(VEHICLE, "fixed", {"mode": "brake"}, "open_loop", scenario_options=weighted))
+    assert row["status"] == "error" and row["n_steps"] == 1
+    assert row["cost"] == pytest.approx(braking_by_hand()[1].sum(), rel=1e-12)
+    row, frame = run_case(Case(VEHICLE, "fixed", {"mode": "gear2"}, "open_loop", scenario_options=weighted))
+    assert row["status"] == "ok"  # the whole plan: its terminal cost counts
+    stage = DT_S * ((frame["position_m"].to_numpy()[:-1] - 1.0) ** 2).sum()
+    assert row["cost"] == pytest.approx(stage + 10.0 * (frame["position_m"].iloc[-1] - 1.0) ** 2, rel=1e-12)
+
+
 def test_a_nan_plant_state_in_a_suite_is_an_error_row_with_its_trajectory_and_exit_code_1(tmp_path):
     out = tmp_path / "out"
     proc = run_cli(

@@ -27,6 +27,7 @@ from solvers.base import STATUSES, Compiled, Solution
 __all__ = [
     "MODES",
     "NoPlanError",
+    "PlantStateError",
     "Trajectory",
     "closed_loop",
     "open_loop",
@@ -39,6 +40,10 @@ MODES = ("closed_loop", "open_loop")
 """How a case runs: closed-loop MPC (:func:`closed_loop`) or one open-loop solve (:func:`open_loop`)."""
 
 SEVERITY = {"ok": 0, "limit": 1, "infeasible": 2, "timeout": 3, "error": 4}
+VERDICTS = ("infeasible", "timeout", "limit")
+"""A solver's statuses for a solve without a plan that are its verdict, not a failure: a step
+without a plan has this status (e.g. ``bnb`` stopped by a limit before any incumbent: ``limit``;
+its search proved there is none: ``infeasible``), open loop and closed loop alike."""
 
 
 class NoPlanError(MiocpBenchError, RuntimeError):
@@ -48,6 +53,16 @@ class NoPlanError(MiocpBenchError, RuntimeError):
     def __init__(self, message: str, status: str = "error"):
         super().__init__(message)
         self.status = status
+
+
+class PlantStateError(MiocpBenchError, RuntimeError):
+    """The simulated plant state turned NaN or inf: the run stopped there. The message names the
+    states, the sample and its time; ``trajectory`` holds what the run did before (every state
+    finite), so that its row still has the metrics of those steps."""
+
+    def __init__(self, message: str, trajectory: Trajectory):
+        super().__init__(message)
+        self.trajectory = trajectory
 
 
 @dataclass
@@ -78,10 +93,24 @@ class Trajectory:
     interval_s: np.ndarray | None = None
     """The durations of an open-loop plan's intervals where the solver chose them (``Solution.interval_s``,
     switching-time optimisation); None: every interval lasts ``dt_s``."""
+    fell_back: list[bool] = field(default_factory=list)
+    """Per step: it gave no plan of its own (its status says why), the previous plan, shifted, was applied."""
+    stopped: str = ""
+    """Why the run ended before its end (the plant state turned non-finite), "" when it ran to the end."""
 
     @property
     def n_steps(self) -> int:
         return len(self.step_ms)
+
+    def steps_without_plan(self, planned: tuple[str, ...] = ("ok", "limit")) -> list[tuple[float, str, str]]:
+        """(t_s to the ms, status, message) of every step whose status is not in ``planned`` or
+        that gave no plan of its own (the previous one applied)."""
+        fell_back = self.fell_back or [False] * self.n_steps
+        return [
+            (round(float(t), 3), s, m)
+            for t, s, m, back in zip(self.t_s, self.step_status, self.step_message, fell_back)
+            if back or s not in planned
+        ]
 
     def node_controls(self, problem: Problem) -> np.ndarray:
         """Controls at each sample time: those of the interval starting there, the last one repeated."""
@@ -192,6 +221,7 @@ class _Recorder:
         self.problem = problem
         self.x, self.t, self.w, self.w_rel, self.u, self.p, self.p_true = [], [], [], [], [], [], []
         self.step_ms, self.status, self.message, self.eta, self.relaxed = [], [], [], [], []
+        self.fell_back: list[bool] = []  # per step: no plan of its own, the previous one applied
         self.last: Solution | None = None
         self.stage_cost: list[float] = []
         self.extra: list[dict] = []  # per step, what a solver reports beyond the contract (nodes, gap, bound)
@@ -201,6 +231,31 @@ class _Recorder:
         x_next, q = plant(x, w, u, p, t_s, dt_s)
         self.stage_cost.append(float(q[0]))
         return x_next
+
+    def truncate(self, intervals: int, steps: int) -> None:
+        """Keep the first ``intervals`` intervals (with their states, one more) and ``steps`` solves."""
+        for rows in (self.w, self.u, self.p, self.stage_cost):
+            del rows[intervals:]
+        for rows in (self.x, self.t, self.p_true):
+            del rows[intervals + 1 :]
+        per_step = (self.step_ms, self.status, self.message, self.fell_back, self.extra, self.w_rel, self.eta)
+        for rows in (*per_step, self.relaxed):
+            del rows[steps:]
+
+    def non_finite(self, x_next: np.ndarray, k: int, t_next_s: float, steps: int) -> str:
+        """If the state after interval ``k`` (at sample k + 1, ``t_next_s``) is NaN or inf: the
+        records cut back to the ``k`` intervals and ``steps`` solves before, and the message naming
+        the states; else ""."""
+        bad = ~np.isfinite(x_next)
+        if not bad.any():
+            return ""
+        names = ", ".join(f"{n} = {v}" for n, v, b in zip(self.problem.state_names, x_next, bad) if b)
+        self.truncate(k, steps)
+        kept = f"the {k} interval{'s' if k > 1 else ''} before {'are' if k > 1 else 'is'} kept" if k else "none before"
+        return (
+            f"the plant state turned non-finite at sample {k + 1} (t = {t_next_s:.3f} s), integrating the "
+            f"plan from t = {self.t[-1]:.3f} s: {names}; the run stopped there ({kept})"
+        )
 
     def solve(
         self, compiled: Compiled, x: np.ndarray, t_s: float, p: np.ndarray, fallback: np.ndarray | None
@@ -217,20 +272,22 @@ class _Recorder:
         self.step_ms.append(1e3 * (time.perf_counter() - start))
         self.last = sol
         nw = self.problem.nw
-        if breach:
+        if breach:  # the solver's own verdict (infeasible, timeout, limit) if it gave one, in both modes
+            status = sol.status if sol is not None and sol.status in VERDICTS else "error"
             if fallback is None:
-                status = sol.status if sol is not None and sol.status in ("infeasible", "timeout", "limit") else "error"
                 raise NoPlanError(
                     f"step at t = {t_s:.3f} s gave no plan and there is none to fall back on: {breach}", status
                 )
-            self.status.append("error")
-            self.message.append(breach)
+            self.status.append(status)
+            self.fell_back.append(True)
+            self.message.append(f"{breach}; the previous plan, shifted, was applied")
             self.extra.append({})
             self.w_rel.append(np.full(nw, np.nan))
             self.eta.append(np.nan)
             self.relaxed.append(np.nan)
             return fallback
         self.status.append(sol.status)
+        self.fell_back.append(False)
         self.message.append(sol.message)
         self.extra.append(dict(sol.extra))
         self.w_rel.append(np.asarray(sol.w_rel[0], float) if sol.w_rel is not None else np.full(nw, np.nan))
@@ -256,6 +313,7 @@ class _Recorder:
             step_ms=np.asarray(self.step_ms, float),
             step_status=self.status,
             step_message=self.message,
+            fell_back=list(self.fell_back),
             eta=np.asarray(self.eta, float),
             relaxed_objective=np.asarray(self.relaxed, float),
             compile_s=compile_s,
@@ -311,6 +369,11 @@ def closed_loop(
         rec.w.append(w0)
         rec.u.append(u0)
         x = rec.advance(plant, x, w0, u0, p, t, dt)
+        stopped = rec.non_finite(x, k, t + dt, steps=k)
+        if stopped:
+            traj = rec.trajectory("closed_loop", compile_s)
+            traj.stopped = stopped
+            raise PlantStateError(stopped, traj)
     return rec.trajectory("closed_loop", compile_s)
 
 
@@ -346,6 +409,7 @@ def open_loop(
     chosen = rec.last.interval_s if rec.last is not None else None  # a plan of unequal intervals (sto)
     durations = np.full(problem.n_intervals, dt) if chosen is None else np.asarray(chosen, float)
     times = t0_s + (np.arange(problem.n_intervals + 1) * dt if chosen is None else np.r_[0.0, np.cumsum(durations)])
+    stopped = ""
     for k in range(problem.n_intervals + 1):
         t = float(times[k])
         rec.x.append(x)
@@ -357,11 +421,18 @@ def open_loop(
         rec.w.append(w_plan[k])
         rec.u.append(u_plan[k])
         x = rec.advance(plant, x, w_plan[k], u_plan[k], p, t, float(durations[k]))
+        stopped = rec.non_finite(x, k, float(times[k + 1]), steps=1)
+        if stopped:
+            break
     traj = rec.trajectory("open_loop", compile_s)
+    n = len(traj.w)  # the plan's intervals applied (fewer if the plant state turned non-finite)
     traj.dt_s = dt if chosen is None else float(durations.mean())
-    traj.interval_s = None if chosen is None else durations
+    traj.interval_s = None if chosen is None else durations[:n]
     if rec.last is not None and rec.last.w_rel is not None:
-        traj.w_rel = np.asarray(rec.last.w_rel, float).reshape(problem.n_intervals, problem.nw)
+        traj.w_rel = np.asarray(rec.last.w_rel, float).reshape(problem.n_intervals, problem.nw)[:n]
+    if stopped:
+        traj.stopped = stopped
+        raise PlantStateError(stopped, traj)
     return traj
 
 

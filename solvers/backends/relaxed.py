@@ -16,7 +16,7 @@ import numpy as np
 from formulations.problem import Problem
 
 from ..base import Compiled
-from ..mpc.fast_mpc import WARM_STARTS
+from ..mpc.settings import WARM_STARTS
 from ..options import DiscretisationOptions, IpoptOptions, TimeLimitOptions
 from ..rounding.sum_up import sur_groups
 from ..transcription.nlp import NlpResult, RelaxedNlp

@@ -33,7 +33,8 @@ import numpy as np
 from formulations.problem import Problem
 
 from ..base import Capabilities, Compiled, Solution, Solver, SolverError, available_cores
-from ..mpc.fast_mpc import WARM_STARTS, MpcNlp, NlpSettings, part_settings
+from ..mpc.fast_mpc import MpcNlp, part_settings
+from ..mpc.settings import WARM_STARTS, NlpSettings
 from ..transcription.jit import jit_mode
 from ..transcription.nlp import RelaxedNlp
 from .relaxed import RelaxedNlpOptions, round_plan

@@ -44,7 +44,8 @@ import numpy as np
 
 if TYPE_CHECKING:  # the part types import this module
     from ..transcription.nlp import NlpResult
-    from .fast_mpc import NlpSettings, WarmStartedNlp
+    from .fast_mpc import WarmStartedNlp
+    from .settings import NlpSettings
 
 AUTO_FATROP_BUDGET = 100
 """A solver needing more iterations than this at x0 has stalled there."""

@@ -1,0 +1,122 @@
+"""How the relaxed NLP is solved at each MPC sample: :class:`NlpSettings`, the nlpsol options of
+each kind of solve (:data:`STARTS`), and which of two solves of one NLP is the better (:func:`better`).
+
+The solvers that use them are in :mod:`solvers.mpc.fast_mpc`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..options import DiscretisationOptions, IpoptOptions, TimeLimitOptions
+from ..transcription.jit import jit_mode
+from ..transcription.nlp import NlpResult
+
+NLP_SOLVERS = ("auto", "ipopt", "fatrop")
+WARM_STARTS = ("auto", "shift", "simulate", "previous", "none")
+COLD_STARTS = ("rollout", "hold")
+WARM_BOUND_PUSH = 1e-8
+"""How far (relative and absolute) a warm start is pushed into its bounds: Ipopt's and fatrop's
+defaults (1e-2) would throw away most of an active-set-like warm start."""
+SEVERITY = {"ok": 0, "limit": 1, "infeasible": 2, "timeout": 3, "error": 4}
+
+
+@dataclass(frozen=True)
+class NlpSettings(DiscretisationOptions, IpoptOptions, TimeLimitOptions):
+    """How the relaxed NLP(s) are solved at each sample (see the module docstring).
+
+    ``mu_init`` is the initial barrier parameter of warm-started solves (0: the solver's default,
+    and the warm start is the primal only, as the paper's); the cold first solve always starts
+    from the solver's defaults. ``warm_tol`` is the convergence tolerance of warm-started solves
+    (0: ``tol``): in MPC the next sample starts from this solution and refines it, as real-time
+    iterations do, while the first solve after ``reset`` (the first sample, every open-loop
+    solve) meets ``tol``; the cold solve of a race stops at ``warm_tol`` too.
+    ``cold_race_iter``: a warm-started solve not converged within this many iterations is
+    stopped and the NLP solved from the cold start, the better of the two kept (0: never, and
+    warm solves may take ``max_iter``; see WarmStartedNlp.solve).
+    ``time_limit_s`` is Ipopt's wall-time limit per solve (fatrop has none).
+    ``integrator``/``substeps``: None means the problem's own.
+    """
+
+    solver: str = "fatrop"
+    warm_start: str = "shift"
+    cold_start: str = "rollout"
+    mu_init: float = 1e-6
+    warm_tol: float = 1e-5
+    cold_race_iter: int = 15
+    jit: str = "off"
+
+    def __post_init__(self) -> None:
+        for name, allowed in (("solver", NLP_SOLVERS), ("warm_start", WARM_STARTS), ("cold_start", COLD_STARTS)):
+            if getattr(self, name) not in allowed:
+                raise ValueError(
+                    f"{'nlp' if name == 'solver' else name} must be one of {', '.join(allowed)}, "
+                    f"got {getattr(self, name)!r}"
+                )
+        if not 0 <= self.mu_init < 1:
+            raise ValueError(f"mu_init must be in [0, 1) (0: the solver's default), got {self.mu_init!r}")
+        if self.cold_race_iter < 0:
+            raise ValueError(f"cold_race_iter must be >= 0 (0: never), got {self.cold_race_iter!r}")
+        if not 0 <= self.warm_tol < 1:
+            raise ValueError(f"warm_tol must be in [0, 1) (0: tol), got {self.warm_tol!r}")
+        object.__setattr__(self, "jit", jit_mode(self.jit))
+        super().__post_init__()
+
+    @property
+    def warm_duals(self) -> bool:
+        """Warm-start the multipliers too, with a restarted barrier (mu_init > 0)."""
+        return self.warm_start != "none" and self.mu_init > 0
+
+    @property
+    def pass_duals(self) -> bool:
+        """Hand the shifted multipliers to the solver: Ipopt reads them; CasADi's fatrop interface
+        takes only the primal guess (fatrop estimates the multipliers itself: the same bits with
+        or without them), so fatrop's warm start is the primal and the restarted barrier."""
+        return self.warm_duals and self.solver != "fatrop"
+
+    @property
+    def warm_max_iter(self) -> int:
+        """The iteration limit of warm-started solves: ``cold_race_iter`` when racing, else max_iter."""
+        return min(self.cold_race_iter, self.max_iter) if self.cold_race_iter > 0 else self.max_iter
+
+
+STARTS = ("cold", "warm", "race", "finish")
+"""The solves of one sample: ``cold`` (first sample, open loop: meets tol), ``warm`` (from the
+shifted last solution, stops at cold_race_iter when racing), ``race`` (a cold start inside a
+running loop) and ``finish`` (a warm solve stopped at cold_race_iter, continued)."""
+
+
+def solver_options(settings: NlpSettings, start: str) -> dict:
+    """The nlpsol options of ``settings.solver`` for one kind of solve (:data:`STARTS`): limits,
+    tolerance, and for warm-started ones the barrier restart."""
+    warm = start in ("warm", "finish")
+    tol = settings.warm_tol if start != "cold" and settings.warm_tol > 0 else settings.tol
+    max_iter = settings.warm_max_iter if start == "warm" else settings.max_iter
+    if settings.solver == "ipopt":
+        ipopt = {"max_iter": max_iter, "tol": tol, "max_wall_time": settings.time_limit_s}
+        if warm and settings.warm_duals:
+            ipopt.update(
+                warm_start_init_point="yes",
+                mu_init=settings.mu_init,
+                warm_start_bound_push=WARM_BOUND_PUSH,
+                warm_start_bound_frac=WARM_BOUND_PUSH,
+                warm_start_slack_bound_push=WARM_BOUND_PUSH,
+                warm_start_slack_bound_frac=WARM_BOUND_PUSH,
+                warm_start_mult_bound_push=WARM_BOUND_PUSH,
+            )
+        return {"ipopt": ipopt}
+    fatrop = {"max_iter": max_iter, "tolerance": tol}
+    if warm and settings.warm_duals:
+        fatrop.update(mu_init=settings.mu_init, bound_push=WARM_BOUND_PUSH, bound_frac=WARM_BOUND_PUSH)
+    return {"fatrop": fatrop}
+
+
+def better(a: NlpResult, b: NlpResult) -> bool:
+    """True if ``a`` is the better of two solves of one NLP: the less severe status (ok, limit,
+    infeasible, timeout, error), then the lower objective."""
+    rank_a, rank_b = SEVERITY.get(a.status, 4), SEVERITY.get(b.status, 4)
+    if rank_a != rank_b:
+        return rank_a < rank_b
+    return bool(np.isfinite(a.objective) and not a.objective >= b.objective)

@@ -6,24 +6,80 @@ from __future__ import annotations
 
 import re
 
+import casadi as ca
 import numpy as np
 import pytest
 
 import formulations
 import solvers
 from benchmark.simulate import closed_loop
+from formulations import ModeGroup, Problem
 from solvers.mpc.nlp_choice import AUTO_FATROP_BUDGET, IPOPT_MARGIN, WARMUP_SAMPLES, Trial, clearly_fatrop, decide
 from tests_helpers import toy_problem
 
 
-def trial(solver, iterations, times_ms, samples=100, stalled=""):
-    return Trial(solver, list(iterations), list(times_ms), samples, stalled)
+def trial(solver, iterations, times_ms, samples=100, failed=""):
+    return Trial(solver, list(iterations), list(times_ms), samples, failed)
 
 
-def test_a_stalled_fatrop_gives_ipopt_and_a_stalled_pair_keeps_fatrop():
-    stalled = trial("fatrop", [3001], [400.0], stalled="needed 3001 iterations at x0 (Maximum_Iterations_Exceeded)")
-    assert decide(stalled, trial("ipopt", [17, 2], [5.0, 1.0]))[0] == "ipopt"
-    assert decide(stalled, trial("ipopt", [300], [90.0], stalled="needed 300"))[0] == "fatrop"
+def cart() -> Problem:
+    """A relaxed Hessian singular in the modes: three modes where 'coast' is the mix of the others
+    (fatrop stalls at x0: 3001 iterations, not converged; Ipopt converges in 18)."""
+    x, w, t = ca.SX.sym("x", 2), ca.SX.sym("w", 3), ca.SX.sym("t")
+    return Problem(
+        name="cart",
+        scenario="cart",
+        x=x,
+        w=w,
+        t=t,
+        drift=ca.vertcat(x[1], 0),
+        mode_dynamics=[ca.vertcat(0, 1), ca.vertcat(0, 0), ca.vertcat(0, -1)],
+        mode_groups=[ModeGroup("drive", ("accelerate", "coast", "brake"))],
+        state_names=["p", "v"],
+        x0=[0, 0],
+        x_lb=[-np.inf, -1],
+        x_ub=[np.inf, 1],
+        horizon_s=4.0,
+        n_intervals=40,
+        stage_cost=(x[0] - 2) ** 2,
+        integrator="rk4",
+        t_final_s=0.5,
+    )
+
+
+def test_a_solver_that_failed_never_wins_over_one_that_converged_however_slowly():
+    """The warm-up a user saw: fatrop at its iteration limit, Ipopt converged in 118 iterations
+    (over AUTO_FATROP_BUDGET: slow, not failed) -> Ipopt; and the reverse -> fatrop."""
+    limit = trial("fatrop", [3001], [400.0], failed="did not converge at x0 (Maximum_Iterations_Exceeded)")
+    slow_ipopt = trial("ipopt", [118, 3, 2, 2, 2, 2], [60.0, 2.0, 1.5, 1.5, 1.5, 1.5])
+    assert slow_ipopt.slow and not slow_ipopt.failed
+    solver, why = decide(limit, slow_ipopt)
+    assert solver == "ipopt"
+    assert "Maximum_Iterations_Exceeded" in why and "118+3+2+2+2+2 iterations" in why and "cold 60.0 ms" in why
+    failed_ipopt = trial("ipopt", [3000], [900.0], failed="did not converge at x0 (Maximum_Iterations_Exceeded)")
+    slow_fatrop = trial("fatrop", [379, 5, 4, 5, 5, 4], [70.0, 9.0, 8.0, 9.0, 9.0, 8.0])
+    solver, why = decide(slow_fatrop, failed_ipopt)
+    assert solver == "fatrop" and why.startswith("fatrop: Ipopt did not converge") and "379+5+4" in why
+
+
+def test_when_both_fail_ipopt_is_chosen_for_its_time_limit_and_restoration():
+    fatrop = trial("fatrop", [3001], [400.0], failed="did not converge at x0 (Maximum_Iterations_Exceeded)")
+    ipopt = trial("ipopt", [40], [30.0], failed="did not converge at x0 (Infeasible_Problem_Detected)")
+    solver, why = decide(fatrop, ipopt)
+    assert solver == "ipopt" and "both failed" in why
+    assert "Maximum_Iterations_Exceeded" in why and "Infeasible_Problem_Detected" in why
+    assert "wall-time limit" in why and "restoration" in why
+
+
+def test_a_slow_but_converged_fatrop_is_compared_by_its_estimate_and_never_clear():
+    """Over the budget at x0 is no failure: the closed-loop estimates decide (here fatrop's warm
+    solves win), but Ipopt is always measured too."""
+    slow = trial("fatrop", [379, 1, 1, 1, 1, 1], [40.0, 0.5, 0.5, 0.5, 0.5, 0.5])
+    assert slow.slow and not clearly_fatrop(slow)
+    ipopt = trial("ipopt", [18, 3, 3, 3, 3, 3], [9.0, 1.2, 1.2, 1.2, 1.2, 1.2])
+    solver, why = decide(slow, ipopt)
+    assert solver == "fatrop" and "estimated at" in why
+    assert ipopt.estimate_ms / slow.estimate_ms == pytest.approx((9.0 + 99 * 1.2) / (40.0 + 99 * 0.5))
 
 
 def test_ipopt_wins_a_closed_loop_estimate_only_by_the_margin():
@@ -51,34 +107,14 @@ def test_a_fatrop_warm_up_in_one_iteration_per_warm_solve_needs_no_ipopt_trial()
 
 
 def test_auto_takes_ipopt_where_fatrop_stalls_and_says_why_in_every_step():
-    """A relaxed Hessian singular in the modes: three modes where 'coast' is the mix of the others."""
-    import casadi as ca
-
-    from formulations import ModeGroup, Problem
-
-    x, w, t = ca.SX.sym("x", 2), ca.SX.sym("w", 3), ca.SX.sym("t")
-    problem = Problem(
-        name="cart",
-        scenario="cart",
-        x=x,
-        w=w,
-        t=t,
-        drift=ca.vertcat(x[1], 0),
-        mode_dynamics=[ca.vertcat(0, 1), ca.vertcat(0, 0), ca.vertcat(0, -1)],
-        mode_groups=[ModeGroup("drive", ("accelerate", "coast", "brake"))],
-        state_names=["p", "v"],
-        x0=[0, 0],
-        x_lb=[-np.inf, -1],
-        x_ub=[np.inf, 1],
-        horizon_s=4.0,
-        n_intervals=40,
-        stage_cost=(x[0] - 2) ** 2,
-        integrator="rk4",
-        t_final_s=0.5,
-    )
+    problem = cart()
     compiled = solvers.create("sur").compile(problem)
     assert compiled.nlp_solver == "ipopt"
-    assert compiled.nlp_choice.startswith("ipopt: fatrop needed") and "iterations at x0" in compiled.nlp_choice
+    assert re.match(
+        r"ipopt: fatrop did not converge at x0 \(Maximum_Iterations_Exceeded after 3001 iterations\); "
+        r"Ipopt converged: cold [\d.]+ ms, warm [\d.]+ ms each \(18\+",
+        compiled.nlp_choice,
+    ), compiled.nlp_choice
     traj = closed_loop(problem, compiled)
     frame = traj.to_frame(problem)
     assert set(frame["solver_nlp"].iloc[:-1]) == {"ipopt"}
@@ -95,6 +131,14 @@ def test_auto_keeps_fatrop_on_the_papers_robots_measured_once_for_every_agent():
     assert compiled.nlp_choice.startswith("fatrop: ")
     choices = [part.choice for part in compiled.mpc.parts]
     assert choices[1:] == ["robot1's measured choice, for every agent"] * 2
+
+
+def test_auto_chooses_ipopt_where_a_tight_iteration_limit_fails_fatrop_and_both_fail_an_infeasible_problem():
+    compiled = solvers.get("sur")(max_iter=30, jit=False).compile(cart())
+    assert compiled.nlp_solver == "ipopt"
+    assert compiled.nlp_choice.startswith("ipopt: fatrop did not converge at x0 (Maximum_Iterations_Exceeded")
+    infeasible = solvers.get("sur")(jit=False).compile(toy_problem(hard_lower=2.0))
+    assert infeasible.nlp_solver == "ipopt" and infeasible.nlp_choice.startswith("ipopt: both failed in the warm-up")
 
 
 # --------------------------------------------------------------------------- warm_start=auto

@@ -47,7 +47,7 @@ class SurOptions(RelaxedNlpOptions):
     """Options of ``sur``: those of :class:`RelaxedNlpOptions`, plus (see :mod:`solvers.mpc.fast_mpc`)
 
     - preset: ``fast`` or ``paper``; fills every option below, and warm_start, that you do not give;
-    - nlp: ``auto`` (fatrop, or Ipopt where fatrop stalls at x0: see
+    - nlp: ``auto`` (fatrop, or Ipopt where fatrop fails or is slower in a warm-up: see
       :func:`~solvers.mpc.nlp_choice.decide`), ``fatrop`` or ``ipopt``; decompose: one NLP
       per agent when the problem separates;
     - warm_start: ``auto`` (default: ``simulate`` unless ``shift``'s warm-started solves take fewer
@@ -70,7 +70,7 @@ class SurOptions(RelaxedNlpOptions):
     """
 
     preset: str = "fast"  # fast, or paper (the paper-faithful baseline); sets the options you do not give
-    nlp: str = "auto"  # auto (fatrop, Ipopt where fatrop stalls), fatrop or ipopt
+    nlp: str = "auto"  # auto (fatrop, Ipopt where fatrop fails or is slower), fatrop or ipopt
     decompose: bool = True  # one NLP per agent when the problem separates
     warm_start: str = "auto"  # simulate or shift, measured at compile time; shift, simulate, previous or none
     WARM_STARTS: ClassVar[tuple[str, ...]] = WARM_STARTS

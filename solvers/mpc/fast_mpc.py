@@ -89,7 +89,7 @@ class WarmStartedNlp:
         try:
             fatrop = run_trial(self, replace(settings, solver="fatrop"))
         except RuntimeError:  # fatrop's structure detection
-            fatrop = Trial("fatrop", stalled=f"cannot run it: the NLP is not stage-wise ({NOT_STAGE_WISE})")
+            fatrop = Trial("fatrop", failed=f"cannot run it: the NLP is not stage-wise ({NOT_STAGE_WISE})")
         ipopt = None if clearly_fatrop(fatrop) else run_trial(self, replace(settings, solver="ipopt"))
         self.reset()
         return decide(fatrop, ipopt)

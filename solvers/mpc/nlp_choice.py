@@ -21,17 +21,26 @@ So the choice is measured, on the solves a closed loop does: a cold solve at x0,
 with the first interval's rounded modes (a closed loop's disturbance), each timed as the best of
 ``WARMUP_REPEATS``. Both solvers run it with the solvers they would use (nothing is built twice:
 the loser's two solvers are the only extra cost of compiling), Ipopt only when fatrop's warm-up
-leaves it something to win (:func:`clearly_fatrop`). An agent-separable problem is measured on
-its first agent, and the choice used for every agent. The estimate of a closed-loop run
-is the cold solve plus the mean warm-started solve for each further sample of the problem's
-run. Ipopt is chosen when fatrop fails at x0 or needs more than ``AUTO_FATROP_BUDGET``
-iterations there and Ipopt does not; when fatrop's iterations are not clearly cheaper (its cold
-solve's time per iteration above ``IPOPT_MARGIN`` of Ipopt's: then Ipopt's better warm starts
-decide, and its cold solve is at most 1 / IPOPT_MARGIN times slower); or when Ipopt's estimate
-is below ``IPOPT_MARGIN`` of fatrop's. Otherwise fatrop. The margin keeps the default where the two are close (either is
-then within 18 % of the other), so that timing noise rarely changes the choice. The choice and
-its numbers are recorded in every step of the trajectory (``solver_nlp``, ``solver_nlp_choice``)
-and shown by ``miocp-bench show``.
+leaves it something to win (:func:`clearly_fatrop`).
+An agent-separable problem is measured on its first agent, and the choice used for every agent.
+The estimate of a closed-loop run is the cold solve plus the mean warm-started solve for each
+further sample of the problem's run.
+
+A warm-up *fails* when its cold solve at x0 does not converge (a status other than ok: the
+iteration limit, infeasible, ...) or gives a non-finite iterate, or a warm-started solve does;
+a cold solve that converges in more than ``AUTO_FATROP_BUDGET`` iterations is only *slow*: its
+warm-started solves are measured as any other's, and a slow fatrop always has Ipopt measured
+too. A solver that failed never wins over one that converged, however slowly: Ipopt is chosen
+when fatrop failed and Ipopt did not, fatrop in the reverse case, and Ipopt when both failed
+(it has a wall-time limit, ``time_limit_s``, and a restoration phase for infeasible iterates;
+fatrop has neither). Between two converged solvers, Ipopt is chosen when fatrop's iterations
+are not clearly cheaper (its cold solve's time per iteration above ``IPOPT_MARGIN`` of Ipopt's:
+then Ipopt's better warm starts decide, and its cold solve is at most 1 / IPOPT_MARGIN times
+slower), or when Ipopt's estimate is below ``IPOPT_MARGIN`` of fatrop's; otherwise fatrop. The
+margin keeps the default where the two are close (either is then within 18 % of the other), so
+that timing noise rarely changes the choice. The choice and what was measured (statuses,
+iterations, times) are recorded in every step of the trajectory (``solver_nlp_choice``) and
+shown by ``miocp-bench show``.
 """
 
 from __future__ import annotations
@@ -48,7 +57,8 @@ if TYPE_CHECKING:  # the part types import this module
     from .settings import NlpSettings
 
 AUTO_FATROP_BUDGET = 100
-"""A solver needing more iterations than this at x0 has stalled there."""
+"""A converged solve at x0 in more iterations than this is slow (not failed): fatrop's warm-up is then
+never clear enough to skip Ipopt's (:func:`clearly_fatrop`), and both are compared by their estimates."""
 WARMUP_SAMPLES = 5
 """Warm-started solves after the cold one."""
 WARMUP_REPEATS = 2
@@ -67,8 +77,14 @@ class Trial:
     times_ms: list[float] = field(default_factory=list)
     samples: int = 1
     """Samples of the problem's closed-loop run (what the estimate extrapolates to)."""
-    stalled: str = ""
-    """Why the solver is unusable here ("" if it is not): not stage-wise, no convergence at x0."""
+    failed: str = ""
+    """Why the solver failed here ("" if it did not): not stage-wise, its cold solve at x0 not
+    converged (a status other than ok), or a non-finite iterate."""
+
+    @property
+    def slow(self) -> bool:
+        """Converged at x0, but in more than AUTO_FATROP_BUDGET iterations (not a failure)."""
+        return not self.failed and bool(self.iterations) and self.iterations[0] > AUTO_FATROP_BUDGET
 
     @property
     def estimate_ms(self) -> float:
@@ -86,6 +102,10 @@ class Trial:
         its = "+".join(str(i) for i in self.iterations)
         mean = f", warm {np.mean(warm):.2f} ms each" if warm else ""
         return f"cold {self.times_ms[0]:.1f} ms{mean} ({its} iterations)"
+
+    def outcome(self) -> str:
+        """What its warm-up measured, in words: how it failed, or its times and iterations."""
+        return self.failed or f"converged: {self.summary()}"
 
 
 def _timed(solve, repeats: int = 1) -> tuple[NlpResult, float]:
@@ -166,7 +186,10 @@ def choose_warm_start(part: WarmStartedNlp, settings: NlpSettings) -> tuple[str,
 
 
 def run_trial(part: WarmStartedNlp, settings: NlpSettings) -> Trial:
-    """The warm-up of one solver (``settings.solver``) on ``part``, with the solvers it would use."""
+    """The warm-up of one solver (``settings.solver``) on ``part``, with the solvers it would use: a
+    cold solve at x0, then (if it converged) the warm-started ones. A cold solve that does not
+    converge, or any non-finite iterate, is a failure (:attr:`Trial.failed`); a converged one in
+    many iterations is only slow (:attr:`Trial.slow`), and its warm-started solves are measured."""
     pr = part.nlp.problem
     trial = Trial(settings.solver, samples=max(1, int(round((pr.t_final_s or pr.horizon_s) / pr.dt_s))))
     part.use_settings(settings)
@@ -174,37 +197,51 @@ def run_trial(part: WarmStartedNlp, settings: NlpSettings) -> Trial:
     cold, ms = _timed(lambda: part.solve_cold(x, 0.0, p), WARMUP_REPEATS)
     trial.iterations.append(cold.iterations)
     trial.times_ms.append(ms)
-    if cold.status != "ok" or cold.iterations > AUTO_FATROP_BUDGET:
-        trial.stalled = f"needed {cold.iterations} iterations at x0 ({cold.return_status})"
+    if not np.isfinite(cold.primal).all():
+        trial.failed = f"gave a non-finite iterate at x0 ({cold.return_status}, {cold.iterations} iterations)"
+        return trial
+    if cold.status != "ok":
+        trial.failed = f"did not converge at x0 ({cold.return_status} after {cold.iterations} iterations)"
         return trial
     for res, ms in _warm_samples(part, cold, p, WARMUP_REPEATS):
         trial.iterations.append(res.iterations)
         trial.times_ms.append(ms)
         if not np.isfinite(res.primal).all():
-            trial.stalled = f"gave a non-finite warm-started solve ({res.return_status})"
+            trial.failed = (
+                f"gave a non-finite warm-started solve ({res.return_status}) after converging at x0 "
+                f"in {cold.iterations} iterations"
+            )
             return trial
     return trial
 
 
 def clearly_fatrop(fatrop: Trial) -> bool:
-    """Fatrop's warm-up leaves Ipopt nothing to win: converged at x0, and every warm-started solve
-    in one iteration (Ipopt needs at least one from a disturbed start, and costs as much or more
-    per iteration). Ipopt's warm-up, and its two solvers, are then not built (fleets of robots)."""
-    return not fatrop.stalled and all(i <= 1 for i in fatrop.iterations[1:])
+    """Fatrop's warm-up leaves Ipopt nothing to win: converged at x0 within AUTO_FATROP_BUDGET
+    iterations, and every warm-started solve in one iteration (Ipopt needs at least one from a
+    disturbed start, and costs as much or more per iteration). Ipopt's warm-up, and its two
+    solvers, are then not built (fleets of robots)."""
+    return not fatrop.failed and not fatrop.slow and all(i <= 1 for i in fatrop.iterations[1:])
 
 
 def decide(fatrop: Trial, ipopt: Trial | None) -> tuple[str, str]:
     """The solver to use and why, from the two warm-ups (see the module docstring); ``ipopt``
-    None: fatrop's alone was clear (:func:`clearly_fatrop`)."""
+    None: fatrop's alone was clear (:func:`clearly_fatrop`).
+
+    A solver that failed never wins over one that converged, however slowly; when both failed,
+    Ipopt (it has a wall-time limit, ``time_limit_s``, and a restoration phase for infeasible
+    iterates; fatrop has neither). Between two converged ones, the measured costs decide."""
     if ipopt is None:
         return "fatrop", f"fatrop: every warm-started solve of its warm-up in one iteration ({fatrop.summary()})"
-    if fatrop.stalled and not ipopt.stalled:
-        return "ipopt", f"ipopt: fatrop {fatrop.stalled}; Ipopt {ipopt.summary()}"
-    if fatrop.stalled or ipopt.stalled:
+    if fatrop.failed and ipopt.failed:
         return (
-            "fatrop",
-            f"fatrop: both stalled in the warm-up (fatrop {fatrop.stalled or 'ok'}; Ipopt {ipopt.stalled or 'ok'})",
+            "ipopt",
+            f"ipopt: both failed in the warm-up (fatrop {fatrop.failed}; Ipopt {ipopt.failed}); Ipopt "
+            "has a wall-time limit and a restoration phase, fatrop neither",
         )
+    if fatrop.failed:
+        return "ipopt", f"ipopt: fatrop {fatrop.failed}; Ipopt {ipopt.outcome()}"
+    if ipopt.failed:
+        return "fatrop", f"fatrop: Ipopt {ipopt.failed}; fatrop {fatrop.outcome()}"
     per_iteration = fatrop.ms_per_iteration / ipopt.ms_per_iteration
     if per_iteration > IPOPT_MARGIN and sum(ipopt.iterations[1:]) <= sum(fatrop.iterations[1:]):
         return (

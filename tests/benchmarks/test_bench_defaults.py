@@ -15,7 +15,7 @@ fastest). Measure with::
     pytest tests/benchmarks/test_bench_defaults.py --benchmark-enable --benchmark-only
 
 The default is ``nlp=auto`` (fatrop, or Ipopt where a warm-up at compile time shows that fatrop
-stalls or is slower; see :mod:`solvers.mpc.nlp_choice`), ``jit=auto``. RTI and the paper-faithful
+fails or is slower; see :mod:`solvers.mpc.nlp_choice`), ``jit=auto``. RTI and the paper-faithful
 preset are not in the comparison: they solve another problem per sample (one SQP step) or are the
 baseline the defaults are measured against in ``test_bench_fast_mpc``. In the normal test run
 (benchmarks disabled) each body runs once on a small instance of its scenario, interpreted.

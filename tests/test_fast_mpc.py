@@ -208,7 +208,9 @@ def test_fatrop_refuses_an_nlp_that_is_not_stage_wise_with_a_clear_error():
     )
     with pytest.raises(SolverError, match="not stage-wise.*nlp=ipopt"):
         MpcNlp(problem, NlpSettings())
-    assert MpcNlp(problem, NlpSettings(solver="ipopt")).solve(problem.x0, 0.0, problem.p_default).status == "ok"
+    ipopt = MpcNlp(problem, NlpSettings(solver="ipopt"))
+    assert ipopt.solve(problem.x0, 0.0, problem.p_default).status == "ok"
+    assert ipopt.parts[0].fallback is None  # no fallback to a fatrop that cannot take the NLP
 
 
 def test_constraint_rows_are_grouped_by_stage():
@@ -284,14 +286,18 @@ def test_simulated_warm_start_keeps_the_plan_and_satisfies_the_dynamics_from_the
 
 # --------------------------------------------------------------------------- statuses and options
 def test_fatrop_statuses_read_like_ipopts():
-    limited = solvers.get("sur")(max_iter=1).compile(formulations.build("nsb_static"))
+    limited = solvers.get("sur")(nlp="fatrop", nlp_fallback=False, max_iter=1).compile(formulations.build("nsb_static"))
     sol = limited.solve(
         NEAR_OBSTACLE_X, 4.3, formulations.build("nsb_static").environment.measure(4.3, NEAR_OBSTACLE_X, {})
     )
     assert sol.status == "limit" and "Maximum_Iterations_Exceeded" in sol.message and "robot1" in sol.message
     infeasible = toy_problem(hard_lower=2.0)
     assert (
-        solvers.get("sur")().compile(infeasible).solve(infeasible.x0, 0.0, infeasible.p_default).status == "infeasible"
+        solvers.get("sur")(nlp="fatrop", nlp_fallback=False)
+        .compile(infeasible)
+        .solve(infeasible.x0, 0.0, infeasible.p_default)
+        .status
+        == "infeasible"
     )
 
 
@@ -303,6 +309,7 @@ def test_presets_fill_only_the_options_not_given():
         "previous",
         0.0,
     )
+    assert paper.options.nlp_fallback is False  # the baseline: no second solver
     assert json.loads(paper.options_json()) == {"preset": "paper"}  # the results row names the preset
     mixed = solvers.get("sur")(preset="paper", nlp="fatrop", warm_start="shift")
     assert (mixed.options.nlp, mixed.options.warm_start, mixed.options.decompose) == ("fatrop", "shift", False)
@@ -310,6 +317,7 @@ def test_presets_fill_only_the_options_not_given():
     assert json.loads(solvers.get("sur")(rti=True).options_json()) == {"rti": True}
     fast = solvers.get("sur")()
     assert (fast.options.nlp, fast.options.decompose, fast.options.warm_start) == ("auto", True, "auto")
+    assert fast.options.nlp_fallback is True
     assert fast.options_json() == "{}"
     with pytest.raises(SolverError, match="preset"):
         solvers.get("sur")(preset="turbo")
@@ -471,11 +479,20 @@ def test_buffered_call_gives_the_bits_of_a_plain_nlpsol_call():
 
 
 # --------------------------------------------------------------------------- the cold race
-def _result(status: str, objective: float, iterations: int):
+def _result(status: str, objective: float, iterations: int, solver: str = ""):
     from solvers.transcription.nlp import NlpResult
 
     z = np.zeros(1)
-    return NlpResult(status, status, z, z, z, z, objective, iterations, 0.0, z, z, z)
+    return NlpResult(status, status, z, z, z, z, objective, iterations, 0.0, z, z, z, solver=solver)
+
+
+def test_a_samples_solver_names_each_nlp_solver_of_its_agents_once_in_agent_order():
+    from solvers.mpc.fast_mpc import MpcResult
+
+    z = np.zeros(1)
+    parts = [_result("ok", 1.0, 3, solver) for solver in ("fatrop", "ipopt", "fatrop")]
+    assert MpcResult("ok", "", z, z, z, 3.0, 9, parts).solver == "fatrop+ipopt"
+    assert MpcResult("ok", "", z, z, z, 1.0, 3, parts[:1]).solver == "fatrop"
 
 
 @pytest.mark.parametrize(
@@ -552,6 +569,7 @@ def test_rti_takes_one_step_per_agent_after_the_first_sample():
     _, run = _short_run("sur[rti=true]")
     iterations = [s["nlp_iterations"] for s in run.extra["steps"]]
     assert iterations[0] > 3 and set(iterations[1:]) == {3}  # a converged start, then one QP per robot
+    assert [s["nlp"] for s in run.extra["steps"]] == ["fatrop"] + ["rti"] * (len(iterations) - 1)
 
 
 def test_rti_runs_where_the_objective_hessian_is_not_diagonal():

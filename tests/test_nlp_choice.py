@@ -1,6 +1,7 @@
 """``nlp=auto``: the compile-time choice between fatrop and Ipopt, on the rule (synthetic warm-ups)
 and on problems where the answer is known (fatrop stalls on a singular relaxed Hessian; it is
-clearly the better one on the paper's separable robots)."""
+clearly the better one on the paper's separable robots); and the fallback to the other NLP solver
+on a sample the chosen one fails."""
 
 from __future__ import annotations
 
@@ -181,3 +182,40 @@ def test_auto_warm_start_is_the_shift_for_rti_and_a_free_end_time_without_a_warm
     assert rti.warm_start == "shift" and rti.warm_start_choice == ""
     free = solvers.create("sur").compile(formulations.build("double_integrator_min_time"))
     assert free.warm_start == "shift" and "horizon is free" in free.warm_start_choice
+
+
+# --------------------------------------------------------------------------- the fallback to the other NLP solver
+def test_a_sample_fatrop_fails_is_solved_by_the_ipopt_fallback_built_at_compile_time(monkeypatch):
+    """nlp=fatrop with an iteration limit fatrop cannot meet at x0 (Ipopt can): the first step is
+    Ipopt's, counted with fatrop's iterations; the later ones, warm-started, fatrop's own. No
+    nlpsol is made during the loop."""
+    from solvers.transcription.nlp import RelaxedNlp
+
+    problem = cart()
+    sur = solvers.get("sur")
+    alone = closed_loop(problem, sur(nlp="fatrop", max_iter=30, nlp_fallback=False, jit=False).compile(problem))
+    ipopt = sur(nlp="ipopt", max_iter=30, jit=False).compile(problem).solve(problem.x0, 0.0, problem.p_default)
+    assert alone.step_status[0] == "limit" and ipopt.status == "ok"
+    made, create = [], RelaxedNlp.create_solver
+    monkeypatch.setattr(RelaxedNlp, "create_solver", lambda nlp, *a, **k: made.append(a[0]) or create(nlp, *a, **k))
+    compiled = sur(nlp="fatrop", max_iter=30, jit=False).compile(problem)
+    assert "ipopt" in made and compiled.mpc.parts[0].fallback is not None
+    made.clear()
+    frame = closed_loop(problem, compiled).to_frame(problem).iloc[:-1]
+    assert made == []
+    assert set(frame["step_status"]) == {"ok"}
+    assert frame["solver_nlp"].tolist() == ["ipopt"] + ["fatrop"] * (len(frame) - 1)
+    assert frame["solver_nlp_iterations"].iloc[0] == alone.extra["steps"][0]["nlp_iterations"] + ipopt.iterations
+
+
+def test_agents_that_share_a_solver_get_the_fallback_too():
+    from solvers.mpc.fast_mpc import SharedShapeNlp, WarmStartedNlp
+    from solvers.mpc.settings import NlpSettings
+
+    problem = cart()
+    for fallback, expect in ((True, ("ok", "ipopt")), (False, ("limit", "fatrop"))):
+        base = WarmStartedNlp(problem, NlpSettings(solver="fatrop", max_iter=30, nlp_fallback=fallback))
+        agent = SharedShapeNlp(base, problem)
+        res = agent.solve(problem.x0, 0.0, problem.p_default)
+        assert (res.status, res.solver) == expect
+        assert agent._last is res and base._last is None  # the agent's own warm start

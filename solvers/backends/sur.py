@@ -10,7 +10,8 @@ Two presets (``preset=``; options you give explicitly win over the preset's):
   warm start shifted one interval (the primal, its states simulated from the measured state
   unless a compile-time warm-up shows the plain shift taking fewer iterations; for Ipopt the
   multipliers too; small initial barrier), dynamically
-  consistent cold start, cold race on hard samples, NLP functions compiled to C when small
+  consistent cold start, cold race on hard samples, a sample the NLP solver still fails solved
+  once more by the other one (``nlp_fallback``), NLP functions compiled to C when small
   enough (``jit=auto``, cached on disk); see :mod:`solvers.mpc.fast_mpc` and docs/fast_mpc.md for
   what each buys.
 - ``paper``: what a straightforward implementation of the paper does: one centralized NLP for
@@ -61,6 +62,8 @@ class SurOptions(RelaxedNlpOptions):
     - cold_start: ``rollout`` (modes uniform, dynamics simulated from x0) or ``hold`` (x at x0);
     - jit: ``auto``, ``on`` (true) or ``off`` (false): the NLP functions compiled to C by the system
       compiler, cached on disk; auto compiles when they are small enough (:mod:`solvers.transcription.jit`);
+    - nlp_fallback: a sample whose solve fails (status not ok, after the cold race) is solved once
+      more by the other NLP solver (fatrop <-> Ipopt), the better kept; the step's ``nlp`` says which;
     - rti: one SQP step per sample (real-time iteration, QP by ``qpsol``) instead of a converged solve;
     - workers: processes that solve the agents' NLPs of a sample at the same time (``auto``: the
       available cores, when the problem decomposes into at least :data:`AUTO_WORKERS_MIN_AGENTS`
@@ -79,6 +82,7 @@ class SurOptions(RelaxedNlpOptions):
     cold_race_iter: int = 15  # a warm solve not converged in this many iterations races a cold start (0: never)
     cold_start: str = "rollout"  # rollout (dynamics simulated from x0) or hold (x at x0)
     jit: bool | str = "auto"  # NLP functions compiled to C: auto (when small enough), on or off
+    nlp_fallback: bool = True  # a sample the NLP solver fails is solved once more by the other one
     rti: bool = False  # one SQP step per sample instead of a converged solve
     qpsol: str = "osqp"  # QP solver of the RTI step: osqp, qpoases, qrqp or proxqp
     workers: int | str = "auto"  # processes for the agents' NLPs of a sample: auto (cores, for fleets) or a number
@@ -108,6 +112,7 @@ class SurOptions(RelaxedNlpOptions):
             tol=self.tol,
             time_limit_s=self.time_limit_s,
             jit=self.jit,
+            nlp_fallback=self.nlp_fallback,
             integrator=self.integrator,
             substeps=self.substeps,
         )
@@ -125,6 +130,7 @@ PRESETS: dict[str, dict[str, Any]] = {
         "cold_start": "hold",
         "jit": "off",
         "rti": False,
+        "nlp_fallback": False,
     },
 }
 """What each preset sets (``fast`` is the defaults of :class:`SurOptions`)."""
@@ -211,8 +217,10 @@ class SurCompiled(Compiled):
         return getattr(getattr(self.mpc.parts[0], "converged", self.mpc.parts[0]), "choice", "")
 
     def solve(self, x0: np.ndarray, t0_s: float, p: np.ndarray) -> Solution:
+        """One sample; ``extra["nlp"]`` is the NLP solver that produced this step's relaxed solution
+        (the fallback's where it solved: see :meth:`~solvers.mpc.fast_mpc.WarmStartedNlp.solve`)."""
         res = self.mpc.solve(x0, t0_s, p)
-        solver = self.nlp_solver
+        solver = res.solver or self.nlp_solver
         extra = {"nlp_iterations": res.iterations, "nlp": solver, "workers": self.mpc.workers}
         if self._choice:
             extra["nlp_choice"] = self._choice

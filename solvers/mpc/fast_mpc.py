@@ -25,6 +25,9 @@ What makes a sample cheap, each a setting of :class:`~solvers.mpc.settings.NlpSe
   :class:`~solvers.transcription.nlp.RelaxedNlp`; **jit**: the NLP functions compiled to C
   (:mod:`solvers.transcription.jit`).
 - **RTI** (:mod:`solvers.mpc.rti`): one SQP step per sample instead of a converged solve.
+- **Fallback** (``nlp_fallback``): a sample whose solve still fails after the race is solved once
+  more by the other NLP solver (fatrop <-> Ipopt) from the same guess, the better kept; each
+  result records the solver that produced it (``NlpResult.solver``).
 
 Everything symbolic is built in ``__init__`` (compile time); a sample only evaluates.
 """
@@ -80,6 +83,9 @@ class WarmStartedNlp:
         if auto_warm:  # on the chosen solver
             warm_start, self.warm_choice = choose_warm_start(self, settings)
             self.use_settings(replace(settings, warm_start=warm_start))
+        self.fallback = self._fallback_solver() if settings.nlp_fallback else None
+        """The other NLP solver's nlpsol for samples the chosen one fails (None: off, or fatrop where
+        the NLP is not stage-wise); see :meth:`solve`."""
 
     def _choose(self, settings: NlpSettings) -> tuple[str, str]:
         """``nlp=auto``: both solvers' measured warm-ups, then :func:`solvers.mpc.nlp_choice.decide`
@@ -93,6 +99,22 @@ class WarmStartedNlp:
         ipopt = None if clearly_fatrop(fatrop) else run_trial(self, replace(settings, solver="ipopt"))
         self.reset()
         return decide(fatrop, ipopt)
+
+    def _fallback_solver(self):
+        """The nlpsol of the other NLP solver (fatrop <-> Ipopt) with its cold-solve options (the
+        solver's own barrier start, ``max_iter``, ``tol``: a fallback is for the samples the fast
+        warm-started path failed, where the default start is the robust one). Made here, at compile
+        time, and interpreted: it solves the rare failed samples, not worth a C library. ``nlp=auto``
+        built it already for its warm-up (reused). None where fatrop cannot take the NLP (not stage-wise)."""
+        other = replace(self.settings, solver="ipopt" if self.settings.solver == "fatrop" else "fatrop")
+        options = solver_options(other, "cold")
+        made = (str(None), repr(options))
+        if made not in self._made:
+            try:
+                self._made[made] = self.nlp.create_solver(other.solver, options)
+            except RuntimeError:  # fatrop's structure detection: not stage-wise
+                return None
+        return self._made[made]
 
     def use_settings(self, settings: NlpSettings) -> None:
         """Solve with ``settings`` from now on (its cold solver is made now, the others on first use)."""
@@ -180,18 +202,35 @@ class WarmStartedNlp:
         A warm-started solve not converged within ``settings.cold_race_iter`` iterations signals
         that the situation changed (an obstacle appeared): the warm start may hold the solver in
         the basin of the old plan. It is stopped at that limit and the NLP solved from the cold
-        start (:meth:`_race`).
+        start (:meth:`_race`). A sample still not ``ok`` is solved once more by the other NLP
+        solver (:attr:`fallback`) from the guess its first solve started from (the cold guess on a
+        cold sample), and the better of the two kept (:func:`better`); the iterations of every
+        solve count, and the result's ``solver`` says which one produced it.
         """
         last, settings = self._last, self.settings
         if last is None or settings.warm_start == "none":
-            res = self._solve_cold(x0, t0_s, p)
+            guess = self.cold_guess(x0, t0_s, p)
+            res = self._solve_cold(x0, t0_s, p, guess=guess)
         else:
-            res = self._solve_warm(x0, t0_s, p, last)
+            guess = self._warm_guess(x0, t0_s, p, last, settings.warm_start in ("simulate", "shift"))
+            res = self._solve_warm(x0, t0_s, p, last, guess=guess)
             if settings.cold_race_iter > 0 and res.status != "ok":
                 res = self._race(x0, t0_s, p, res)
+        if res.status != "ok" and self.fallback is not None:
+            res = self._fall_back(x0, t0_s, p, guess, res)
         if np.isfinite(res.primal).all() and np.isfinite(res.lam_g).all():
             self._last = res
         return res
+
+    def _fall_back(self, x0: np.ndarray, t0_s: float, p: np.ndarray, guess: np.ndarray, failed: NlpResult) -> NlpResult:
+        """The other NLP solver from ``guess`` against the sample's ``failed`` result: the better kept,
+        with the iterations of both."""
+        self.nlp.solver = self.fallback
+        other = self.nlp.solve(x0, t0_s, p, guess=guess)
+        spent = failed.iterations + other.iterations
+        best = other if better(other, failed) else failed
+        best.iterations = spent
+        return best
 
     def _race(self, x0: np.ndarray, t0_s: float, p: np.ndarray, stopped: NlpResult) -> NlpResult:
         """The cold solve against a warm solve stopped at its limit. The cold optimum is kept when
@@ -216,22 +255,41 @@ class WarmStartedNlp:
         """One solve warm-started from ``last`` (shifted as the settings say), with the warm solver."""
         return self._solve_warm(x0, t0_s, p, last)
 
-    def _solve_cold(self, x0: np.ndarray, t0_s: float, p: np.ndarray, solver=None) -> NlpResult:
-        self.nlp.solver = solver or self.cold
-        return self.nlp.solve(x0, t0_s, p, guess=self.cold_guess(x0, t0_s, p))
-
-    def _solve_warm(
-        self, x0: np.ndarray, t0_s: float, p: np.ndarray, last: NlpResult, solver=None, shift: bool | None = None
+    def _solve_cold(
+        self, x0: np.ndarray, t0_s: float, p: np.ndarray, solver=None, guess: np.ndarray | None = None
     ) -> NlpResult:
-        """From ``last`` (shifted one interval unless ``shift`` is False), with the warm solver."""
-        nlp, settings = self.nlp, self.settings
-        nlp.solver = solver or self.warm
-        shift = settings.warm_start in ("simulate", "shift") if shift is None else shift
+        """From ``guess`` (default: the cold guess), with the cold solver."""
+        self.nlp.solver = solver or self.cold
+        return self.nlp.solve(x0, t0_s, p, guess=self.cold_guess(x0, t0_s, p) if guess is None else guess)
+
+    def _warm_guess(self, x0: np.ndarray, t0_s: float, p: np.ndarray, last: NlpResult, shift: bool) -> np.ndarray:
+        """The primal warm start from ``last``: shifted one interval (``shift``), its states simulated
+        from x0 (``warm_start=simulate``) or its first state set to x0."""
+        nlp = self.nlp
         guess = nlp.shift(last.primal) if shift else last.primal.copy()
-        if shift and settings.warm_start == "simulate":
+        if shift and self.settings.warm_start == "simulate":
             nlp.simulate(guess, x0, t0_s, p)
         else:
             guess[nlp.idx_x[0]] = x0
+        return guess
+
+    def _solve_warm(
+        self,
+        x0: np.ndarray,
+        t0_s: float,
+        p: np.ndarray,
+        last: NlpResult,
+        solver=None,
+        shift: bool | None = None,
+        guess: np.ndarray | None = None,
+    ) -> NlpResult:
+        """From ``last`` (shifted one interval unless ``shift`` is False; ``guess``: its primal warm
+        start, made already), with the warm solver."""
+        nlp, settings = self.nlp, self.settings
+        nlp.solver = solver or self.warm
+        shift = settings.warm_start in ("simulate", "shift") if shift is None else shift
+        if guess is None:
+            guess = self._warm_guess(x0, t0_s, p, last, shift)
         lam_x = lam_g = None
         if settings.pass_duals:
             lam_x, lam_g = nlp.shift_duals(last.lam_x, last.lam_g) if shift else (last.lam_x, last.lam_g)
@@ -325,6 +383,12 @@ class MpcResult:
     iterations: int
     parts: list[NlpResult] = field(default_factory=list)
     end_time_s: float = float("nan")  # the horizon length T (free-end-time problems: one part), else NaN
+
+    @property
+    def solver(self) -> str:
+        """The NLP solvers that produced the parts' results, in agent order, each once, joined by
+        ``+`` (``fatrop``; ``fatrop+ipopt`` when the fallback solved some agents)."""
+        return "+".join(dict.fromkeys(part.solver for part in self.parts if part.solver))
 
 
 class MpcNlp:

@@ -20,8 +20,8 @@ So the choice is measured, on the solves a closed loop does: a cold solve at x0,
 ``WARMUP_SAMPLES`` warm-started solves, each from the state the NLP's own integrator reaches
 with the first interval's rounded modes (a closed loop's disturbance), each timed as the best of
 ``WARMUP_REPEATS``. Both solvers run it with the solvers they would use (nothing is built twice:
-the loser's two solvers are the only extra cost of compiling), Ipopt only when fatrop's warm-up
-leaves it something to win (:func:`clearly_fatrop`).
+the loser's two solvers are the only extra cost of compiling, and its cold one is the fallback
+below), Ipopt only when fatrop's warm-up leaves it something to win (:func:`clearly_fatrop`).
 An agent-separable problem is measured on its first agent, and the choice used for every agent.
 The estimate of a closed-loop run is the cold solve plus the mean warm-started solve for each
 further sample of the problem's run.
@@ -41,6 +41,11 @@ margin keeps the default where the two are close (either is then within 18 % of 
 that timing noise rarely changes the choice. The choice and what was measured (statuses,
 iterations, times) are recorded in every step of the trajectory (``solver_nlp_choice``) and
 shown by ``miocp-bench show``.
+
+Whatever the choice, a sample the chosen solver still fails in closed loop (or open loop) is
+solved once more by the other one (``nlp_fallback``, see
+:meth:`~solvers.mpc.fast_mpc.WarmStartedNlp.solve`), and ``solver_nlp`` says per step which
+solver produced it.
 """
 
 from __future__ import annotations

@@ -40,7 +40,7 @@ def _compact(res: NlpResult) -> NlpResult:
     """What the sample needs of a worker's solution (the warm start stays with the worker)."""
     return NlpResult(
         res.status, res.return_status, res.x, res.w, res.u, res.s, res.objective, res.iterations,
-        res.solve_s, _EMPTY, _EMPTY, _EMPTY, res.end_time_s,
+        res.solve_s, _EMPTY, _EMPTY, _EMPTY, res.end_time_s, res.solver,
     )  # fmt: skip
 
 

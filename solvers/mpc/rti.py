@@ -141,6 +141,7 @@ class RtiNlp:
                 primal=primal,
                 lam_x=lam_x,
                 lam_g=lam_g,
+                solver="rti",
             )
         if np.isfinite(res.primal).all() and np.isfinite(res.lam_g).all():
             self._last = res

@@ -36,6 +36,8 @@ class NlpSettings(DiscretisationOptions, IpoptOptions, TimeLimitOptions):
     ``cold_race_iter``: a warm-started solve not converged within this many iterations is
     stopped and the NLP solved from the cold start, the better of the two kept (0: never, and
     warm solves may take ``max_iter``; see WarmStartedNlp.solve).
+    ``nlp_fallback``: a sample not solved (status not ok) after the race is solved once more by
+    the other NLP solver, the better of the two kept (see WarmStartedNlp.solve).
     ``time_limit_s`` is Ipopt's wall-time limit per solve (fatrop has none).
     ``integrator``/``substeps``: None means the problem's own.
     """
@@ -47,6 +49,7 @@ class NlpSettings(DiscretisationOptions, IpoptOptions, TimeLimitOptions):
     warm_tol: float = 1e-5
     cold_race_iter: int = 15
     jit: str = "off"
+    nlp_fallback: bool = True
 
     def __post_init__(self) -> None:
         for name, allowed in (("solver", NLP_SOLVERS), ("warm_start", WARM_STARTS), ("cold_start", COLD_STARTS)):

@@ -86,6 +86,14 @@ class NlpResult:
     lam_x: np.ndarray
     lam_g: np.ndarray
     end_time_s: float = float("nan")  # the horizon length T (free-end-time problems), else NaN
+    solver: str = ""
+    """The nlpsol plugin that produced it (``ipopt``, ``fatrop``, ...; ``rti``: a real-time iteration's step)."""
+
+
+def plugin_name(solver: ca.Function) -> str:
+    """The nlpsol plugin of ``solver`` as nlpsol names it (``ipopt``, ``fatrop``, ``sqpmethod``), also
+    when it was loaded from a compiled library: its class (``IpoptInterface``) without the suffix."""
+    return solver.class_name().removesuffix("Interface").lower()
 
 
 class BufferedCall(NumericCall):
@@ -101,6 +109,7 @@ class BufferedCall(NumericCall):
     def __init__(self, solver: ca.Function):
         super().__init__(solver)
         self.solver = solver
+        self.plugin = plugin_name(solver)
         self.inputs = dict(zip(solver.name_in(), self._inputs))
         self.outputs = dict(zip(solver.name_out(), self._outputs))
 
@@ -513,8 +522,9 @@ class RelaxedNlp:
             args["lam_x0"] = lam_x
         if lam_g is not None:
             args["lam_g0"] = lam_g
+        call = self._call()
         start = time.perf_counter()
-        sol, stats = self._call()(**args)
+        sol, stats = call(**args)
         solve_s = time.perf_counter() - start
         self.last_stats = stats
         return_status, status = solver_status(stats)
@@ -533,6 +543,7 @@ class RelaxedNlp:
             lam_x=sol["lam_x"],
             lam_g=sol["lam_g"],
             end_time_s=float(primal[self.idx_T]) if self.idx_T is not None else float("nan"),
+            solver=call.plugin,
         )
 
     def _call(self) -> BufferedCall:

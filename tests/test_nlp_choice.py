@@ -83,6 +83,34 @@ def test_a_slow_but_converged_fatrop_is_compared_by_its_estimate_and_never_clear
     assert ipopt.estimate_ms / slow.estimate_ms == pytest.approx((9.0 + 99 * 1.2) / (40.0 + 99 * 0.5))
 
 
+def test_a_cold_solve_over_the_budget_is_timed_once_and_a_limit_is_a_failure():
+    """The cold solve at x0 is timed as the best of WARMUP_REPEATS, unless it took more than
+    AUTO_FATROP_BUDGET iterations (egerstedt: fatrop's 379 took 6.6 s, interpreted)."""
+    from types import SimpleNamespace
+
+    from solvers.mpc.nlp_choice import WARMUP_REPEATS, run_trial
+    from solvers.mpc.settings import NlpSettings
+
+    class Part:
+        def __init__(self, iterations):
+            self.iterations, self.calls, self.nlp = iterations, 0, SimpleNamespace(problem=toy_problem())
+
+        def use_settings(self, settings):
+            self.settings = settings
+
+        def solve_cold(self, x0, t0_s, p):
+            self.calls += 1
+            return SimpleNamespace(
+                iterations=self.iterations, status="limit", return_status="Maximum_Iterations_Exceeded", primal=x0
+            )
+
+    for iterations, calls in ((3001, 1), (40, WARMUP_REPEATS)):
+        part = Part(iterations)
+        trial = run_trial(part, NlpSettings(solver="fatrop"))
+        assert part.calls == calls and trial.iterations == [iterations] and not trial.slow
+        assert trial.failed == f"did not converge at x0 (Maximum_Iterations_Exceeded after {iterations} iterations)"
+
+
 def test_ipopt_wins_a_closed_loop_estimate_only_by_the_margin():
     fatrop = trial("fatrop", [10, 4, 4], [5.0, 2.0, 2.0])  # 0.5 ms per iteration
     close = trial("ipopt", [10, 3, 3], [7.0, 1.8, 1.8])  # 0.9 of fatrop's estimate: keep fatrop

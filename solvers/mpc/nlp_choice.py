@@ -192,14 +192,17 @@ def choose_warm_start(part: WarmStartedNlp, settings: NlpSettings) -> tuple[str,
 
 def run_trial(part: WarmStartedNlp, settings: NlpSettings) -> Trial:
     """The warm-up of one solver (``settings.solver``) on ``part``, with the solvers it would use: a
-    cold solve at x0, then (if it converged) the warm-started ones. A cold solve that does not
+    cold solve at x0 (timed once when it takes more than AUTO_FATROP_BUDGET iterations, else as
+    the best of WARMUP_REPEATS), then (if it converged) the warm-started ones. A cold solve that does not
     converge, or any non-finite iterate, is a failure (:attr:`Trial.failed`); a converged one in
     many iterations is only slow (:attr:`Trial.slow`), and its warm-started solves are measured."""
     pr = part.nlp.problem
     trial = Trial(settings.solver, samples=max(1, int(round((pr.t_final_s or pr.horizon_s) / pr.dt_s))))
     part.use_settings(settings)
     x, p = pr.x0.copy(), pr.p_default
-    cold, ms = _timed(lambda: part.solve_cold(x, 0.0, p), WARMUP_REPEATS)
+    cold, ms = _timed(lambda: part.solve_cold(x, 0.0, p))
+    if cold.iterations <= AUTO_FATROP_BUDGET:  # a solve over the budget is long enough to time once
+        ms = min(ms, _timed(lambda: part.solve_cold(x, 0.0, p), WARMUP_REPEATS - 1)[1])
     trial.iterations.append(cold.iterations)
     trial.times_ms.append(ms)
     if not np.isfinite(cold.primal).all():

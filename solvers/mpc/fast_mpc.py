@@ -1,6 +1,6 @@
 """The relaxed NLP at every MPC sample, fast: per agent, warm-started, structure-exploiting.
 
-What makes a sample cheap, each a setting of :class:`NlpSettings` (measured in docs/fast_mpc.md):
+What makes a sample cheap, each a setting of :class:`~solvers.mpc.settings.NlpSettings` (measured in docs/fast_mpc.md):
 
 - **Decomposition** (paper Remark 2): when ``Problem.separability()`` allows, one small NLP per
   agent (:mod:`formulations.decompose`) instead of one NLP for all: the same optimum, a cost
@@ -25,6 +25,9 @@ What makes a sample cheap, each a setting of :class:`NlpSettings` (measured in d
   :class:`~solvers.transcription.nlp.RelaxedNlp`; **jit**: the NLP functions compiled to C
   (:mod:`solvers.transcription.jit`).
 - **RTI** (:mod:`solvers.mpc.rti`): one SQP step per sample instead of a converged solve.
+- **Fallback** (``nlp_fallback``): a sample whose solve still fails after the race is solved once
+  more by the other NLP solver (fatrop <-> Ipopt) from the same guess, the better kept; each
+  result records the solver that produced it (``NlpResult.solver``).
 
 Everything symbolic is built in ``__init__`` (compile time); a sample only evaluates.
 """
@@ -43,110 +46,11 @@ from formulations.problem import Problem, ProblemError
 from formulations.shapes import share_shapes
 
 from ..base import SolverError
-from ..options import DiscretisationOptions, IpoptOptions, TimeLimitOptions
 from ..transcription import jit as jit_c
-from ..transcription.jit import jit_mode
 from ..transcription.nlp import NlpResult, RelaxedNlp
 from .nlp_choice import Trial, choose_warm_start, clearly_fatrop, decide, run_trial
 from .parallel import PartPool, solve_parts
-
-NLP_SOLVERS = ("auto", "ipopt", "fatrop")
-WARM_STARTS = ("auto", "shift", "simulate", "previous", "none")
-COLD_STARTS = ("rollout", "hold")
-WARM_BOUND_PUSH = 1e-8
-"""How far (relative and absolute) a warm start is pushed into its bounds: Ipopt's and fatrop's
-defaults (1e-2) would throw away most of an active-set-like warm start."""
-SEVERITY = {"ok": 0, "limit": 1, "infeasible": 2, "timeout": 3, "error": 4}
-
-
-@dataclass(frozen=True)
-class NlpSettings(DiscretisationOptions, IpoptOptions, TimeLimitOptions):
-    """How the relaxed NLP(s) are solved at each sample (see the module docstring).
-
-    ``mu_init`` is the initial barrier parameter of warm-started solves (0: the solver's default,
-    and the warm start is the primal only, as the paper's); the cold first solve always starts
-    from the solver's defaults. ``warm_tol`` is the convergence tolerance of warm-started solves
-    (0: ``tol``): in MPC the next sample starts from this solution and refines it, as real-time
-    iterations do, while the first solve after ``reset`` (the first sample, every open-loop
-    solve) meets ``tol``; the cold solve of a race stops at ``warm_tol`` too.
-    ``cold_race_iter``: a warm-started solve not converged within this many iterations is
-    stopped and the NLP solved from the cold start, the better of the two kept (0: never, and
-    warm solves may take ``max_iter``; see WarmStartedNlp.solve).
-    ``time_limit_s`` is Ipopt's wall-time limit per solve (fatrop has none).
-    ``integrator``/``substeps``: None means the problem's own.
-    """
-
-    solver: str = "fatrop"
-    warm_start: str = "shift"
-    cold_start: str = "rollout"
-    mu_init: float = 1e-6
-    warm_tol: float = 1e-5
-    cold_race_iter: int = 15
-    jit: str = "off"
-
-    def __post_init__(self) -> None:
-        for name, allowed in (("solver", NLP_SOLVERS), ("warm_start", WARM_STARTS), ("cold_start", COLD_STARTS)):
-            if getattr(self, name) not in allowed:
-                raise ValueError(
-                    f"{'nlp' if name == 'solver' else name} must be one of {', '.join(allowed)}, "
-                    f"got {getattr(self, name)!r}"
-                )
-        if not 0 <= self.mu_init < 1:
-            raise ValueError(f"mu_init must be in [0, 1) (0: the solver's default), got {self.mu_init!r}")
-        if self.cold_race_iter < 0:
-            raise ValueError(f"cold_race_iter must be >= 0 (0: never), got {self.cold_race_iter!r}")
-        if not 0 <= self.warm_tol < 1:
-            raise ValueError(f"warm_tol must be in [0, 1) (0: tol), got {self.warm_tol!r}")
-        object.__setattr__(self, "jit", jit_mode(self.jit))
-        super().__post_init__()
-
-    @property
-    def warm_duals(self) -> bool:
-        """Warm-start the multipliers too, with a restarted barrier (mu_init > 0)."""
-        return self.warm_start != "none" and self.mu_init > 0
-
-    @property
-    def pass_duals(self) -> bool:
-        """Hand the shifted multipliers to the solver: Ipopt reads them; CasADi's fatrop interface
-        takes only the primal guess (fatrop estimates the multipliers itself: the same bits with
-        or without them), so fatrop's warm start is the primal and the restarted barrier."""
-        return self.warm_duals and self.solver != "fatrop"
-
-    @property
-    def warm_max_iter(self) -> int:
-        """The iteration limit of warm-started solves: ``cold_race_iter`` when racing, else max_iter."""
-        return min(self.cold_race_iter, self.max_iter) if self.cold_race_iter > 0 else self.max_iter
-
-
-STARTS = ("cold", "warm", "race", "finish")
-"""The solves of one sample: ``cold`` (first sample, open loop: meets tol), ``warm`` (from the
-shifted last solution, stops at cold_race_iter when racing), ``race`` (a cold start inside a
-running loop) and ``finish`` (a warm solve stopped at cold_race_iter, continued)."""
-
-
-def solver_options(settings: NlpSettings, start: str) -> dict:
-    """The nlpsol options of ``settings.solver`` for one kind of solve (:data:`STARTS`): limits,
-    tolerance, and for warm-started ones the barrier restart."""
-    warm = start in ("warm", "finish")
-    tol = settings.warm_tol if start != "cold" and settings.warm_tol > 0 else settings.tol
-    max_iter = settings.warm_max_iter if start == "warm" else settings.max_iter
-    if settings.solver == "ipopt":
-        ipopt = {"max_iter": max_iter, "tol": tol, "max_wall_time": settings.time_limit_s}
-        if warm and settings.warm_duals:
-            ipopt.update(
-                warm_start_init_point="yes",
-                mu_init=settings.mu_init,
-                warm_start_bound_push=WARM_BOUND_PUSH,
-                warm_start_bound_frac=WARM_BOUND_PUSH,
-                warm_start_slack_bound_push=WARM_BOUND_PUSH,
-                warm_start_slack_bound_frac=WARM_BOUND_PUSH,
-                warm_start_mult_bound_push=WARM_BOUND_PUSH,
-            )
-        return {"ipopt": ipopt}
-    fatrop = {"max_iter": max_iter, "tolerance": tol}
-    if warm and settings.warm_duals:
-        fatrop.update(mu_init=settings.mu_init, bound_push=WARM_BOUND_PUSH, bound_frac=WARM_BOUND_PUSH)
-    return {"fatrop": fatrop}
+from .settings import SEVERITY, NlpSettings, better, solver_options
 
 
 class WarmStartedNlp:
@@ -181,6 +85,9 @@ class WarmStartedNlp:
         if auto_warm:  # on the chosen solver
             warm_start, self.warm_choice = choose_warm_start(self, settings)
             self.use_settings(replace(settings, warm_start=warm_start))
+        self.fallback = self._fallback_solver() if settings.nlp_fallback else None
+        """The other NLP solver's nlpsol for samples the chosen one fails (None: off, or fatrop where
+        the NLP is not stage-wise); see :meth:`solve`."""
 
     def _choose(self, settings: NlpSettings) -> tuple[str, str]:
         """``nlp=auto``: both solvers' measured warm-ups, then :func:`solvers.mpc.nlp_choice.decide`
@@ -190,10 +97,26 @@ class WarmStartedNlp:
         try:
             fatrop = run_trial(self, replace(settings, solver="fatrop"))
         except RuntimeError:  # fatrop's structure detection
-            fatrop = Trial("fatrop", stalled=f"cannot run it: the NLP is not stage-wise ({NOT_STAGE_WISE})")
+            fatrop = Trial("fatrop", failed=f"cannot run it: the NLP is not stage-wise ({NOT_STAGE_WISE})")
         ipopt = None if clearly_fatrop(fatrop) else run_trial(self, replace(settings, solver="ipopt"))
         self.reset()
         return decide(fatrop, ipopt)
+
+    def _fallback_solver(self):
+        """The nlpsol of the other NLP solver (fatrop <-> Ipopt) with its cold-solve options (the
+        solver's own barrier start, ``max_iter``, ``tol``: a fallback is for the samples the fast
+        warm-started path failed, where the default start is the robust one). Made here, at compile
+        time, and interpreted: it solves the rare failed samples, not worth a C library. ``nlp=auto``
+        built it already for its warm-up (reused). None where fatrop cannot take the NLP (not stage-wise)."""
+        other = replace(self.settings, solver="ipopt" if self.settings.solver == "fatrop" else "fatrop")
+        options = solver_options(other, "cold")
+        made = (str(None), repr(options))
+        if made not in self._made:
+            try:
+                self._made[made] = self.nlp.create_solver(other.solver, options)
+            except RuntimeError:  # fatrop's structure detection: not stage-wise
+                return None
+        return self._made[made]
 
     def use_settings(self, settings: NlpSettings) -> None:
         """Solve with ``settings`` from now on (its cold solver is made now, the others on first use)."""
@@ -281,19 +204,36 @@ class WarmStartedNlp:
         A warm-started solve not converged within ``settings.cold_race_iter`` iterations signals
         that the situation changed (an obstacle appeared): the warm start may hold the solver in
         the basin of the old plan. It is stopped at that limit and the NLP solved from the cold
-        start (:meth:`_race`).
+        start (:meth:`_race`). A sample still not ``ok`` is solved once more by the other NLP
+        solver (:attr:`fallback`) from the guess its first solve started from (the cold guess on a
+        cold sample), and the better of the two kept (:func:`better`); the iterations of every
+        solve count, and the result's ``solver`` says which one produced it.
         """
         last, settings = self._last, self.settings
         self.cold_sample = last is None or settings.warm_start == "none"
         if self.cold_sample:
-            res = self._solve_cold(x0, t0_s, p)
+            guess = self.cold_guess(x0, t0_s, p)
+            res = self._solve_cold(x0, t0_s, p, guess=guess)
         else:
-            res = self._solve_warm(x0, t0_s, p, last)
+            guess = self._warm_guess(x0, t0_s, p, last, settings.warm_start in ("simulate", "shift"))
+            res = self._solve_warm(x0, t0_s, p, last, guess=guess)
             if settings.cold_race_iter > 0 and res.status != "ok":
                 res = self._race(x0, t0_s, p, res)
+        if res.status != "ok" and self.fallback is not None:
+            res = self._fall_back(x0, t0_s, p, guess, res)
         if np.isfinite(res.primal).all() and np.isfinite(res.lam_g).all():
             self._last = res
         return res
+
+    def _fall_back(self, x0: np.ndarray, t0_s: float, p: np.ndarray, guess: np.ndarray, failed: NlpResult) -> NlpResult:
+        """The other NLP solver from ``guess`` against the sample's ``failed`` result: the better kept,
+        with the iterations of both."""
+        self.nlp.solver = self.fallback
+        other = self.nlp.solve(x0, t0_s, p, guess=guess)
+        spent = failed.iterations + other.iterations
+        best = other if better(other, failed) else failed
+        best.iterations = spent
+        return best
 
     def _race(self, x0: np.ndarray, t0_s: float, p: np.ndarray, stopped: NlpResult) -> NlpResult:
         """The cold solve against a warm solve stopped at its limit. The cold optimum is kept when
@@ -329,22 +269,41 @@ class WarmStartedNlp:
         """One solve warm-started from ``last`` (shifted as the settings say), with the warm solver."""
         return self._solve_warm(x0, t0_s, p, last)
 
-    def _solve_cold(self, x0: np.ndarray, t0_s: float, p: np.ndarray, solver=None) -> NlpResult:
-        self.nlp.solver = solver or self.cold
-        return self.nlp.solve(x0, t0_s, p, guess=self.cold_guess(x0, t0_s, p))
-
-    def _solve_warm(
-        self, x0: np.ndarray, t0_s: float, p: np.ndarray, last: NlpResult, solver=None, shift: bool | None = None
+    def _solve_cold(
+        self, x0: np.ndarray, t0_s: float, p: np.ndarray, solver=None, guess: np.ndarray | None = None
     ) -> NlpResult:
-        """From ``last`` (shifted one interval unless ``shift`` is False), with the warm solver."""
-        nlp, settings = self.nlp, self.settings
-        nlp.solver = solver or self.warm
-        shift = settings.warm_start in ("simulate", "shift") if shift is None else shift
+        """From ``guess`` (default: the cold guess), with the cold solver."""
+        self.nlp.solver = solver or self.cold
+        return self.nlp.solve(x0, t0_s, p, guess=self.cold_guess(x0, t0_s, p) if guess is None else guess)
+
+    def _warm_guess(self, x0: np.ndarray, t0_s: float, p: np.ndarray, last: NlpResult, shift: bool) -> np.ndarray:
+        """The primal warm start from ``last``: shifted one interval (``shift``), its states simulated
+        from x0 (``warm_start=simulate``) or its first state set to x0."""
+        nlp = self.nlp
         guess = nlp.shift(last.primal) if shift else last.primal.copy()
-        if shift and settings.warm_start == "simulate":
+        if shift and self.settings.warm_start == "simulate":
             nlp.simulate(guess, x0, t0_s, p)
         else:
             guess[nlp.idx_x[0]] = x0
+        return guess
+
+    def _solve_warm(
+        self,
+        x0: np.ndarray,
+        t0_s: float,
+        p: np.ndarray,
+        last: NlpResult,
+        solver=None,
+        shift: bool | None = None,
+        guess: np.ndarray | None = None,
+    ) -> NlpResult:
+        """From ``last`` (shifted one interval unless ``shift`` is False; ``guess``: its primal warm
+        start, made already), with the warm solver."""
+        nlp, settings = self.nlp, self.settings
+        nlp.solver = solver or self.warm
+        shift = settings.warm_start in ("simulate", "shift") if shift is None else shift
+        if guess is None:
+            guess = self._warm_guess(x0, t0_s, p, last, shift)
         lam_x = lam_g = None
         if settings.pass_duals:
             lam_x, lam_g = nlp.shift_duals(last.lam_x, last.lam_g) if shift else (last.lam_x, last.lam_g)
@@ -429,15 +388,6 @@ def part_settings(part) -> NlpSettings:
     return getattr(part, "converged", part).settings
 
 
-def better(a: NlpResult, b: NlpResult) -> bool:
-    """True if ``a`` is the better of two solves of one NLP: the less severe status (ok, limit,
-    infeasible, timeout, error), then the lower objective."""
-    rank_a, rank_b = SEVERITY.get(a.status, 4), SEVERITY.get(b.status, 4)
-    if rank_a != rank_b:
-        return rank_a < rank_b
-    return bool(np.isfinite(a.objective) and not a.objective >= b.objective)
-
-
 @dataclass
 class MpcResult:
     """One sample's relaxed solution of the whole problem, assembled from its parts (agents)."""
@@ -451,6 +401,12 @@ class MpcResult:
     iterations: int
     parts: list[NlpResult] = field(default_factory=list)
     end_time_s: float = float("nan")  # the horizon length T (free-end-time problems: one part), else NaN
+
+    @property
+    def solver(self) -> str:
+        """The NLP solvers that produced the parts' results, in agent order, each once, joined by
+        ``+`` (``fatrop``; ``fatrop+ipopt`` when the fallback solved some agents)."""
+        return "+".join(dict.fromkeys(part.solver for part in self.parts if part.solver))
 
 
 class MpcNlp:

@@ -16,8 +16,8 @@ of the shape's key, so two agents of one shape differ only in what the NLP takes
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
-from dataclasses import replace
+from collections.abc import Callable, Iterator, Sequence
+from dataclasses import dataclass, replace
 from typing import Any
 
 import casadi as ca
@@ -32,8 +32,9 @@ class _NotReplayable(Exception):
     """An instruction this module does not replay (a call of another function, say): no sharing."""
 
 
-def _expressions(problem: Problem) -> list[ca.SX]:
-    """Every expression of a sub-problem that its NLP code is built from, in a fixed order."""
+def expressions(problem: Problem) -> list[ca.SX]:
+    """Every expression of a problem that its NLP code is built from, in a fixed order: mode
+    dynamics, drift, stage and terminal cost, mode costs, path and terminal constraints."""
     assert problem.mode_costs is not None and problem.drift is not None  # Problem.__post_init__ sets them
     return [
         *[ca.SX(f) for f in problem.mode_dynamics],
@@ -47,7 +48,7 @@ def _expressions(problem: Problem) -> list[ca.SX]:
 
 
 def _function(problem: Problem) -> ca.Function:
-    return ca.Function("shape", [problem.x, problem.w, problem.u, problem.p, problem.t], _expressions(problem))
+    return ca.Function("shape", [problem.x, problem.w, problem.u, problem.p, problem.t], expressions(problem))
 
 
 def _numbers_key(problem: Problem) -> str:
@@ -77,33 +78,64 @@ def _numbers_key(problem: Problem) -> str:
     )
 
 
-def _replay(function: ca.Function, operand: Callable[[int, float], ca.SX]) -> list[ca.SX]:
-    """The function's outputs rebuilt instruction by instruction on its own input symbols, each use
-    of a number (the k-th, in instruction order, with value v) replaced by ``operand(k, v)``.
+@dataclass(frozen=True)
+class NumberUse:
+    """An operand that reads a number: the ``index``-th use of a number in instruction order, of ``value``."""
+
+    index: int
+    value: float
+
+
+Operand = int | NumberUse
+"""What an instruction reads: a register of the function's work vector, or a number."""
+
+
+def instructions(function: ca.Function) -> Iterator[tuple[int, tuple[Operand, ...], tuple[int, ...]]]:
+    """The instructions of an SX function in order, without its ``OP_CONST`` ones: (operation,
+    operands, results), each operand the register it reads or, where a register holds a number, a
+    :class:`NumberUse` (the k-th use, in instruction order). ``OP_INPUT``'s operands are (input,
+    nonzero) and ``OP_OUTPUT``'s results (output, nonzero), as CasADi gives them.
 
     Uses, not numbers: CasADi keeps one node per value, so a robot whose lane y = 2 equals its
     speed of 2 m/s has one number where the others have two; counted by use, they look the same.
     """
+    numbers: dict[int, float] = {}  # registers that hold a number
+    uses = 0
+    for k in range(function.n_instructions()):
+        op, args, res = function.instruction_id(k), function.instruction_input(k), function.instruction_output(k)
+        if op == ca.OP_CONST:
+            numbers[res[0]] = function.instruction_constant(k)
+            continue
+        if op == ca.OP_INPUT:
+            yield op, tuple(args), tuple(res)
+        else:
+            operands: list[Operand] = []
+            for register in args:
+                if register in numbers:
+                    operands.append(NumberUse(uses, numbers[register]))
+                    uses += 1
+                else:
+                    operands.append(register)
+            yield op, tuple(operands), tuple(res)
+        if op != ca.OP_OUTPUT:
+            for register in res:
+                numbers.pop(register, None)
+
+
+def _replay(function: ca.Function, operand: Callable[[int, float], ca.SX]) -> list[ca.SX]:
+    """The function's outputs rebuilt instruction by instruction on its own input symbols, each use
+    of a number (the k-th, in instruction order, with value v) replaced by ``operand(k, v)``
+    (uses as :func:`instructions` counts them)."""
     inputs = [[function.sx_in(i)[j] for j in range(function.nnz_in(i))] for i in range(function.n_in())]
     outputs: list[list[Any]] = [[None] * function.nnz_out(i) for i in range(function.n_out())]
     work: dict[int, ca.SX] = {}
-    numbers: dict[int, float] = {}  # registers that hold a number
-    uses = 0
 
-    def read(register: int) -> ca.SX:
-        nonlocal uses
-        if register not in numbers:
-            return work[register]
-        uses += 1
-        return operand(uses - 1, numbers[register])
+    def read(arg: Operand) -> ca.SX:
+        return operand(arg.index, arg.value) if isinstance(arg, NumberUse) else work[arg]
 
-    for k in range(function.n_instructions()):
-        op, args, res = function.instruction_id(k), function.instruction_input(k), function.instruction_output(k)
+    for op, args, res in instructions(function):
         if op == ca.OP_OUTPUT:
             outputs[res[0]][res[1]] = read(args[0])
-            continue
-        if op == ca.OP_CONST:
-            numbers[res[0]] = function.instruction_constant(k)
             continue
         if op == ca.OP_INPUT:
             value = inputs[args[0]][args[1]]
@@ -112,8 +144,7 @@ def _replay(function: ca.Function, operand: Callable[[int, float], ca.SX]) -> li
         elif len(args) == 2 and len(res) == 1:
             value = ca.SX.binary(op, read(args[0]), read(args[1]))
         else:
-            raise _NotReplayable(f"instruction {k} (operation {op})")
-        numbers.pop(res[0], None)
+            raise _NotReplayable(f"operation {op} with {len(args)} operands and {len(res)} results")
         work[res[0]] = value
     return [ca.SX(function.sparsity_out(i), ca.vertcat(*nz) if nz else ca.SX(0, 1)) for i, nz in enumerate(outputs)]
 

@@ -30,7 +30,7 @@ from solvers.base import SolverError
 from .executor import DaskExecutor, LocalExecutor, SchedulerError, run_cases
 from .inputs import InputError
 from .lock import FolderBusy, FolderLock
-from .metadata import invocation, now_iso, record
+from .metadata import invocation, now_iso, problem_fingerprints, record
 from .plan import RunPlan
 from .progress import Progress
 from .runner import Case, file_name_part, run_case
@@ -329,7 +329,7 @@ def _execute(args: argparse.Namespace, plan: RunPlan, executor, store: ResultsSt
     finally:
         progress.close()
         current["finished_at"] = now_iso()
-        record(plan.directory, current)
+        record(plan.directory, current, problem_fingerprints(store.rows))
     atomic_write_text(plan.directory / "results.md", markdown_table(store.rows) + "\n")
     if not (args.json or args.quiet):
         _out(markdown_table(normalise(rows) if len(rows) else store.rows))

@@ -91,13 +91,15 @@ def _build(name: str, options: dict) -> None:
     Plugins' scenarios are built by their runs (the server imports their modules, but calls no
     builder of theirs), and so is a build that fails (its runs report it)."""
     import formulations
+    from formulations.fingerprint import problem_fingerprint
     from formulations.registry import BUILTIN_SOURCE
     from formulations.spec import options_json
 
     try:
         scenario = formulations.get(name)
         if scenario.source == BUILTIN_SOURCE and not scenario.seeded:
-            worker.PROBLEMS[(name, options_json(options))] = scenario.build(options)
+            problem = worker.PROBLEMS[(name, options_json(options))] = scenario.build(options)
+            problem_fingerprint(problem)  # computed once here: every forked run has it
     except Exception:  # noqa: BLE001 - the runs build it themselves and report what fails
         pass
 

@@ -4,7 +4,9 @@ Keys of the latest invocation at the top level (``command``, ``started_at``, ``f
 ``version``, ``machine`` {cpu, cores, platform, python}, ``solver_versions``, ``jobs`` — how many
 runs shared the machine; null on a remote Dask cluster, whose workers' sharing the client does
 not know —, ``scheduler``, ``suite``), and every invocation into the folder (first run, resumes)
-in ``invocations``. The report prints them.
+in ``invocations``. The report prints them. ``problem_fingerprints`` is the folder's, not an
+invocation's: per scenario (its label, ``scenario[k=v]``) and seed, the ``problem_fingerprint`` of
+the problem its stored runs solved (:func:`problem_fingerprints`), as of the latest invocation's end.
 """
 
 from __future__ import annotations
@@ -16,8 +18,11 @@ from datetime import UTC, datetime
 from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 
+import pandas as pd
+
 from .inputs import InputError, loads_json, read_text
 from .storage import atomic_write_text
+from .tables import scenario_labels
 
 SOLVER_PACKAGES = ("casadi", "pyomo", "highspy", "pyscipopt", "numba", "numpy", "pandas", "distributed")
 
@@ -76,16 +81,35 @@ def invocation(command: str, suite: str, jobs: int, scheduler: str | None, n_cas
     }
 
 
-def record(directory: str | os.PathLike, current: dict) -> None:
-    """Write ``current`` as the latest invocation of the folder, keeping earlier ones."""
+def problem_fingerprints(rows: pd.DataFrame) -> dict[str, dict[str, str]]:
+    """``{scenario label: {seed: fingerprint}}`` of the rows that have one (sorted; where runs of one
+    scenario and seed differ, the last stored run's)."""
+    if rows.empty or "problem_fingerprint" not in rows.columns:
+        return {}
+    found: dict[str, dict[str, str]] = {}
+    for label, seed, fingerprint in zip(scenario_labels(rows), rows["seed"], rows["problem_fingerprint"]):
+        if isinstance(fingerprint, str) and fingerprint:
+            found.setdefault(str(label), {})["" if pd.isna(seed) else str(int(seed))] = fingerprint
+    return {
+        label: dict(sorted(seeds.items(), key=lambda kv: (len(kv[0]), kv[0]))) for label, seeds in sorted(found.items())
+    }
+
+
+def record(directory: str | os.PathLike, current: dict, problems: dict | None = None) -> None:
+    """Write ``current`` as the latest invocation of the folder, keeping earlier ones, and
+    ``problems`` as the folder's ``problem_fingerprints`` (None: keep the file's)."""
     path = Path(directory) / "metadata.json"
     try:  # the store checked the file when it opened the folder (benchmark.storage.inspect_folder)
-        earlier = loads_json(read_text(path, "metadata"), str(path)).get("invocations", []) if path.exists() else []
+        before = loads_json(read_text(path, "metadata"), str(path)) if path.exists() else {}
+        earlier = before.get("invocations", [])
+        kept = before.get("problem_fingerprints")
     except (InputError, AttributeError):
-        earlier = []
+        earlier, kept = [], None
     earlier = [
         inv
         for inv in earlier
         if inv.get("started_at") != current["started_at"] or inv.get("command") != current["command"]
     ]
-    atomic_write_text(path, json.dumps({**current, "invocations": [*earlier, current]}, indent=2) + "\n")
+    problems = problems if problems is not None else kept if isinstance(kept, dict) else {}
+    document = {**current, "problem_fingerprints": problems, "invocations": [*earlier, current]}
+    atomic_write_text(path, json.dumps(document, indent=2) + "\n")

@@ -23,6 +23,7 @@ import pandas as pd
 
 import formulations
 import solvers
+from formulations.fingerprint import problem_fingerprint
 from formulations.limits import check_nlp_memory
 from formulations.problem import Problem, ProblemError
 from formulations.registry import ProblemPluginError
@@ -184,6 +185,7 @@ def base_row(case: Case) -> dict:
         "problem": _family(case.scenario),
         "scenario": case.scenario,
         "scenario_options": options_json(case.scenario_options),
+        "problem_fingerprint": "",
         "solver": case.solver,
         "options": json.dumps(case.options, sort_keys=True),
         "mode": case.mode,
@@ -212,6 +214,7 @@ def run_case(case: Case, problem: Problem | None = None) -> tuple[dict, pd.DataF
     try:
         problem = problem or build_problem(case)
         row["problem"] = problem.name
+        row["problem_fingerprint"] = problem_fingerprint(problem)
         availability = solvers.availability(case.solver)  # PluginError if it fails to load or available() raises
         if not availability:
             raise solvers.SolverError(f"{case.solver} is unavailable here: {availability.value}")

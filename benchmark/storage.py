@@ -47,6 +47,7 @@ RESULT_COLUMNS = [
     "problem",
     "scenario",
     "scenario_options",
+    "problem_fingerprint",
     "solver",
     "options",
     "mode",
@@ -73,7 +74,7 @@ RESULT_COLUMNS = [
     "error",
 ]
 """The results contract: these names are public API (docs/concepts.md, "The results contract"); readers rely on them."""
-LATER_COLUMNS = ("mode_violations",)
+LATER_COLUMNS = ("mode_violations", "problem_fingerprint")
 """Contract columns added in version 0.3.0: a folder written before has none, and reads (and
 resumes) with them missing, i.e. empty in its old rows."""
 EXTRA_COLUMNS = ["run_id"]

@@ -109,6 +109,11 @@ def _parser() -> argparse.ArgumentParser:
         help="exit 1 if a later folder is worse than the first beyond this (cost:+1%%, switches:+0; repeatable)",
     )
     cmp.add_argument("--pair", nargs=2, metavar=("A", "B"), help="Wilcoxon signed-rank test of config B against A")
+    cmp.add_argument(
+        "--allow-problem-change",
+        action="store_true",
+        help="check runs whose problem changed under one name too (default: --fail-on and --pair leave them out)",
+    )
     cmp.add_argument("--shift-s", type=float, default=1.0, help="shift of the geometric mean of solve_s (default: 1)")
     report = sub.add_parser("report", help="render report.html from a results folder or a pytest-benchmark JSON")
     report.add_argument("directory", nargs="?", help="results folder")
@@ -470,7 +475,7 @@ def _cmd_compare(args: argparse.Namespace) -> int:
             print("\n".join(lines) if lines else "no regressions")
             return 1 if lines and args.fail_on else 0
         pair = tuple(args.pair) if args.pair else None
-        result = compare_folders(inputs, args.fail_on, pair, args.shift_s, out=args.out)
+        result = compare_folders(inputs, args.fail_on, pair, args.shift_s, args.out, args.allow_problem_change)
         written = write_tables(result, args.out, " ".join([PROG, *args.argv]))
     except CompareError as exc:
         raise UsageError(str(exc).removeprefix("compare: ")) from None
@@ -478,6 +483,8 @@ def _cmd_compare(args: argparse.Namespace) -> int:
 
     written += reports.profiles.write_profile_figures(result.profiles, Path(args.out) / "figures")
     print(summary_markdown(result))
+    for line in result.problems:
+        print(line)
     for line in result.unmatched:
         print(f"not compared: {line}")
     for line in result.regressions:

@@ -6,7 +6,9 @@ virtual best; for solvers that record their search, the median time to a first i
 1 % gap), statistics over seeds, and a paired Wilcoxon test of two configurations if asked.
 Several folders: the same over all of them with each configuration labelled by its folder
 (``before:cia``), and regression checks of every later folder against the first
-(``--fail-on cost:+1%``). The computations are :mod:`benchmark.compare`; this module loads,
+(``--fail-on cost:+1%``), which leave out the runs whose problem changed between the folders
+(:mod:`benchmark.problem_changes`) unless asked to compare them anyway. The computations are
+:mod:`benchmark.compare`; this module loads,
 checks, and writes the tables (CSV, Markdown, LaTeX) and the metadata; figures are drawn above
 this layer (:mod:`reports.profiles`).
 """
@@ -24,7 +26,7 @@ import pandas as pd
 import solvers
 from formulations.errors import MiocpBenchError
 
-from . import compare
+from . import compare, problem_changes
 from .metadata import now_iso
 from .storage import CorruptResults, atomic_write_text, check_folder, json_default
 from .tables import latex_grid, markdown_grid
@@ -63,6 +65,9 @@ class Comparison:
     paired: pd.DataFrame | None = None
     regressions: list[str] = field(default_factory=list)
     unmatched: list[str] = field(default_factory=list)
+    problems: list[str] = field(default_factory=list)
+    """Problems that changed under one name (one line per scenario), the runs left out for it, and
+    folders whose problems could not be checked (no fingerprints)."""
 
 
 def _load(directory: Path) -> pd.DataFrame:
@@ -171,15 +176,62 @@ def _as_stored(label: str, present: set[str], folders: Sequence[str]) -> str:
     return f"{prefix}:{canonical}" if prefix else canonical
 
 
+def _left_out(what: str, n_runs: int, why: str, allow: bool) -> str:
+    runs = f"{n_runs} run{'s' if n_runs > 1 else ''}"
+    if allow:
+        return f"compared anyway (--allow-problem-change): {runs} {why}"
+    return f"left out of {what}: {runs} {why} (--allow-problem-change compares them anyway)"
+
+
+def _regression_check(result: Comparison, frames: Sequence[pd.DataFrame], labels: Sequence[str], limits, allow: bool):
+    """Every later folder against the first: regressions, runs in one folder only, changed problems."""
+    for label, frame in zip(labels, frames):
+        if not problem_changes.has_fingerprints(frame):
+            result.problems.append(
+                f"problem not checked: {label} has no problem fingerprints (written before they were "
+                "recorded): its runs are compared as before"
+            )
+    for label, frame in zip(labels[1:], frames[1:]):
+        changes = problem_changes.changed_runs(frames[0], frame)
+        result.problems += problem_changes.change_lines(changes, frame, label, labels[0])
+        if changes:
+            why = f"of {label} whose problem is not the one of {labels[0]}"
+            result.problems.append(_left_out("the regression check", len(changes), why, allow))
+        checked = frame if allow else problem_changes.without(frame, changes)
+        result.regressions += [f"{label}: {line}" for line in compare.regressions(frames[0], checked, limits)]
+        gone, new = compare.unmatched(frames[0], frame)
+        result.unmatched += [f"{label}: only in {labels[0]}: {key}" for key in gone]
+        result.unmatched += [f"{label}: only in {label}: {key}" for key in new]
+
+
+def _paired(result: Comparison, rows: pd.DataFrame, pair: tuple[str, str], labels: Sequence[str], allow: bool):
+    """The paired test of two configurations, on the instances where both solved one problem (unless ``allow``)."""
+    present = set(result.rows["config"])
+    a, b = (_as_stored(label, present, labels) for label in pair)
+    unpaired = problem_changes.unpaired(rows, a, b)
+    if unpaired:
+        n = len(unpaired)
+        why = f"of {a} and {b} on {n} instance{'s' if n > 1 else ''} where they solved different problems"
+        n_runs = int((result.rows["instance"].isin(unpaired) & result.rows["config"].isin([a, b])).sum())
+        result.problems.append(_left_out("the paired test", n_runs, why, allow))
+        if not allow:
+            keep = ~(result.rows["instance"].isin(unpaired) & result.rows["config"].isin([a, b])).to_numpy()
+            rows = rows[keep]
+    result.paired = compare.paired_test(rows, a, b)
+
+
 def compare_folders(
     directories: Sequence[str | Path],
     thresholds: Sequence[str] = (),
     pair: tuple[str, str] | None = None,
     shift_s: float = 1.0,
     out: str | Path | None = None,
+    allow_problem_change: bool = False,
 ) -> Comparison:
     """Load and check the folders, then profile, summarise, test and check them for regressions;
-    ``out``, where the tables will go, must not be (inside) a results folder."""
+    ``out``, where the tables will go, must not be (inside) a results folder. Runs whose problem
+    changed (:mod:`benchmark.problem_changes`) are left out of the regression check and the paired
+    test unless ``allow_problem_change``; ``Comparison.problems`` says which, and why."""
     paths = [Path(d) for d in directories]
     if out is not None:
         _check_out(Path(out), paths)
@@ -198,14 +250,12 @@ def compare_folders(
             summary=with_anytime(compare.summary(rows, shift_s), rows, traces),
             seeds=compare.seed_statistics(rows),
         )
+        for label, frame in zip(labels, frames):
+            result.problems += problem_changes.mixed_lines(frame, label)
+        if len(frames) > 1:
+            _regression_check(result, frames, labels, limits, allow_problem_change)
         if pair is not None:
-            present = set(keyed["config"])
-            result.paired = compare.paired_test(rows, *(_as_stored(label, present, labels) for label in pair))
-        for label, frame in zip(labels[1:], frames[1:]):
-            result.regressions += [f"{label}: {line}" for line in compare.regressions(frames[0], frame, limits)]
-            gone, new = compare.unmatched(frames[0], frame)
-            result.unmatched += [f"{label}: only in {labels[0]}: {key}" for key in gone]
-            result.unmatched += [f"{label}: only in {label}: {key}" for key in new]
+            _paired(result, rows, pair, labels, allow_problem_change)
     except ValueError as exc:
         raise CompareError(f"compare: {exc}") from None
     return result
@@ -261,7 +311,9 @@ def write_tables(result: Comparison, out: str | Path, command: str = "") -> list
     if result.paired is not None:
         texts["paired.csv"] = result.paired.to_csv(index=False)
     if len(result.folders) > 1:
-        texts["regressions.txt"] = "".join(f"{line}\n" for line in result.regressions + result.unmatched)
+        texts["regressions.txt"] = "".join(
+            f"{line}\n" for line in result.problems + result.regressions + result.unmatched
+        )
     metadata = {
         "folders": result.folders,
         "command": command,
@@ -269,6 +321,7 @@ def write_tables(result: Comparison, out: str | Path, command: str = "") -> list
         "shift_s": result.summary.attrs.get("shift_s"),
         "instances": int(result.rows["instance"].nunique()),
         "configs": sorted(result.rows["config"].unique()),
+        "problems": result.problems,
     }
     texts["compare.json"] = json.dumps(metadata, indent=2, default=json_default) + "\n"
     for stale in ("paired.csv", "regressions.txt"):

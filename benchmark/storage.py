@@ -219,7 +219,7 @@ def _check_columns(rows: pd.DataFrame, path: Path) -> None:
             raise CorruptResults(
                 f"{path}: column {col!r} holds {values.dtype} values, the contract says numbers; nothing was changed"
             )
-    for col in TEXT_COLUMNS:
+    for col in [c for c in TEXT_COLUMNS if c in rows.columns]:
         text = rows[col].dropna()
         if len(text) and not all(isinstance(v, str) for v in text):
             raise CorruptResults(

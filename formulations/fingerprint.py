@@ -96,6 +96,7 @@ def _trace(function: ca.Function) -> tuple[list[tuple], list[float]]:
     made: dict[int, int] = {}  # register -> index of the instruction result it holds
     ops: list[tuple] = []
     values: list[float] = []
+    results = 0
     for op, args, res in instructions(function):
         if op == ca.OP_INPUT:
             ops.append((op, *args))
@@ -112,7 +113,8 @@ def _trace(function: ca.Function) -> tuple[list[tuple], list[float]]:
                 continue
             ops.append((op, *refs) if len(res) == 1 else (op, *refs, "results", len(res)))
         for register in res:
-            made[register] = len(made)
+            made[register] = results
+            results += 1
     sparsities = [function.sparsity_out(i) for i in range(function.n_out())]
     ops += [("sparsity", s.size1(), s.size2(), *s.colind(), "rows", *s.row()) for s in sparsities]
     return ops, values

@@ -246,6 +246,19 @@ def seeded_small_problem(seed: int = 0, n_intervals: int = 6):
     return problem.with_changes(x0=[x0], scenario=f"seeded_small_{seed}")
 
 
+COST_WEIGHT_ENV = "MIOCP_TEST_COST_WEIGHT"
+
+
+def weighted_small_problem():
+    """small_problem with its stage cost times a weight read from the environment (default 3): one
+    name for two problems, as when a scenario's definition changes between two runs."""
+    import os
+
+    problem = small_problem()
+    weight = float(os.environ.get(COST_WEIGHT_ENV, "3.0"))
+    return problem.with_changes(stage_cost=weight * problem.stage_cost, scenario="weighted_small")
+
+
 def raising_problem():
     """A builder that fails in its own code."""
     raise RuntimeError("builder exploded")

@@ -28,6 +28,7 @@ from pathlib import Path
 import jinja2
 import pandas as pd
 
+from benchmark import problem_changes
 from benchmark.storage import atomic_write_text, load_results
 from benchmark.tables import scenario_labels
 
@@ -306,6 +307,7 @@ def _section_blocks(
     else:
         blocks = _closed_loop(runs)
     notes = [f"{r.name}: no trajectory (status {r.status})" for r in runs if r.frame is None]
+    notes += problem_changes.mixed_lines(rows, "this folder")  # a folder resumed after its scenario changed
     if many:
         notes.append(many)
         spread = Block("All runs")

@@ -3,9 +3,10 @@
 The harness writes ``DIR/metadata.json`` (keys: ``command``, ``started_at``, ``finished_at``,
 ``version``, ``machine`` {``cpu``, ``cores``, ``platform``, ``python``}, ``solver_versions``,
 ``jobs``, ``scheduler``, ``suite``, and ``invocations``: every run into the folder, resumes
-included; see benchmark/metadata.py). Every key is optional: what the file does not say is filled from the
-results rows (version, start times) or from the machine rendering the report, and the header
-says which machine it describes.
+included; ``problem_fingerprints``, which the header does not show; see benchmark/metadata.py).
+Every key is optional: what the file does not say is filled from the results rows (version,
+start times) or from the machine rendering the report, and the header says which machine it
+describes.
 """
 
 from __future__ import annotations

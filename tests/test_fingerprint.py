@@ -229,3 +229,15 @@ def test_runs_of_one_instance_on_two_problems_within_a_folder_are_named():
     assert mixed_lines(rows, "night") == [
         "problem changed: s ran different problems within night (runs of 1 instance: structure same, numbers differ)"
     ]
+
+
+def test_the_report_notes_a_section_whose_runs_solved_different_problems(tmp_path):
+    import reports
+
+    base = {"problem": "toy", "scenario": "toy", "mode": "open_loop", "seed": 0, "status": "ok", "cost": 1.0}
+    with ResultsStore(tmp_path) as store:
+        for solver, fingerprint in (("a", "aa-11"), ("b", "bb-11")):
+            store.append({**base, "solver": solver, "problem_fingerprint": fingerprint, "run_id": solver})
+    html = reports.render(tmp_path).read_text(encoding="utf-8")
+    assert "problem changed: toy ran different problems within this folder" in html
+    assert "structure differs, numbers same" in html

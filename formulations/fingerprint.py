@@ -153,7 +153,7 @@ def _definition(problem: Problem, structure: list, numbers: _Numbers) -> None:
         *[
             ("agent", a.name, tuple(a.states), a.mode_group, tuple(a.parameters), tuple(a.controls))
             for a in problem.agents
-        ],  # fmt: skip
+        ],
         ("grid", problem.n_intervals, problem.integrator, int(problem.substeps)),
         ("plant", problem.plant_integrator, int(problem.plant_substeps)),
     ]
@@ -179,6 +179,8 @@ def _walk(value: Any, structure: list, numbers: _Numbers, seen: set[int], depth:
     defaults and closure, SX expressions and functions through their operations."""
     if value is None or isinstance(value, str):
         structure.append(value)
+    elif isinstance(value, int) and abs(value) > 2**53:  # beyond float64's integers: exactly, as text
+        structure.append(str(value))
     elif isinstance(value, (bool, int, float, np.bool_, np.integer, np.floating)):
         structure.append("#")
         numbers.add("value", float(value))

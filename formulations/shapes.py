@@ -138,7 +138,9 @@ def _replay(function: ca.Function, operand: Callable[[int, float], ca.SX]) -> li
             outputs[res[0]][res[1]] = read(args[0])
             continue
         if op == ca.OP_INPUT:
-            value = inputs[args[0]][args[1]]
+            which, nonzero = args
+            assert isinstance(which, int) and isinstance(nonzero, int)  # an input's operands are positions
+            value = inputs[which][nonzero]
         elif len(args) == 1 and len(res) == 1:
             value = ca.SX.unary(op, read(args[0]))
         elif len(args) == 2 and len(res) == 1:

@@ -183,7 +183,13 @@ def _left_out(what: str, n_runs: int, why: str, allow: bool) -> str:
     return f"left out of {what}: {runs} {why} (--allow-problem-change compares them anyway)"
 
 
-def _regression_check(result: Comparison, frames: Sequence[pd.DataFrame], labels: Sequence[str], limits, allow: bool):
+def _regression_check(
+    result: Comparison,
+    frames: Sequence[pd.DataFrame],
+    labels: Sequence[str],
+    limits: Sequence[compare.Threshold],
+    allow: bool,
+) -> None:
     """Every later folder against the first: regressions, runs in one folder only, changed problems."""
     for label, frame in zip(labels, frames):
         if not problem_changes.has_fingerprints(frame):
@@ -204,7 +210,7 @@ def _regression_check(result: Comparison, frames: Sequence[pd.DataFrame], labels
         result.unmatched += [f"{label}: only in {label}: {key}" for key in new]
 
 
-def _paired(result: Comparison, rows: pd.DataFrame, pair: tuple[str, str], labels: Sequence[str], allow: bool):
+def _paired(result: Comparison, rows: pd.DataFrame, pair: tuple[str, str], labels: Sequence[str], allow: bool) -> None:
     """The paired test of two configurations, on the instances where both solved one problem (unless ``allow``)."""
     present = set(result.rows["config"])
     a, b = (_as_stored(label, present, labels) for label in pair)
@@ -212,11 +218,10 @@ def _paired(result: Comparison, rows: pd.DataFrame, pair: tuple[str, str], label
     if unpaired:
         n = len(unpaired)
         why = f"of {a} and {b} on {n} instance{'s' if n > 1 else ''} where they solved different problems"
-        n_runs = int((result.rows["instance"].isin(unpaired) & result.rows["config"].isin([a, b])).sum())
-        result.problems.append(_left_out("the paired test", n_runs, why, allow))
+        mask = (result.rows["instance"].isin(unpaired) & result.rows["config"].isin([a, b])).to_numpy()
+        result.problems.append(_left_out("the paired test", int(mask.sum()), why, allow))
         if not allow:
-            keep = ~(result.rows["instance"].isin(unpaired) & result.rows["config"].isin([a, b])).to_numpy()
-            rows = rows[keep]
+            rows = rows[~mask]
     result.paired = compare.paired_test(rows, a, b)
 
 

@@ -47,6 +47,7 @@ RESULT_COLUMNS = [
     "problem",
     "scenario",
     "scenario_options",
+    "problem_fingerprint",
     "solver",
     "options",
     "mode",
@@ -74,10 +75,10 @@ RESULT_COLUMNS = [
     "error",
 ]
 """The results contract: these names are public API (docs/concepts.md, "The results contract"); readers rely on them."""
-LATER_COLUMNS = ("mode_violations", "median_step_ms")
+LATER_COLUMNS = ("mode_violations", "median_step_ms", "problem_fingerprint")
 """Contract columns added after a folder's first rows could have been written (``mode_violations``
-in 0.3.0, then ``median_step_ms``): a folder written before has none, and reads (and resumes) with
-them missing, i.e. empty in its old rows."""
+in 0.3.0, then ``median_step_ms`` and ``problem_fingerprint``): a folder written before has none,
+and reads (and resumes) with them missing, i.e. empty in its old rows."""
 EXTRA_COLUMNS = ["run_id"]
 """Columns beyond the contract that the harness writes (``run_id`` identifies a case for --resume)."""
 INTEGER_COLUMNS = ("switches", "mode_violations", "n_steps", "seed")
@@ -221,7 +222,7 @@ def _check_columns(rows: pd.DataFrame, path: Path) -> None:
             raise CorruptResults(
                 f"{path}: column {col!r} holds {values.dtype} values, the contract says numbers; nothing was changed"
             )
-    for col in TEXT_COLUMNS:
+    for col in [c for c in TEXT_COLUMNS if c in rows.columns]:
         text = rows[col].dropna()
         if len(text) and not all(isinstance(v, str) for v in text):
             raise CorruptResults(

@@ -23,25 +23,13 @@ baseline the defaults are measured against in ``test_bench_fast_mpc``. In the no
 
 from __future__ import annotations
 
-import time
-
-import numpy as np
 import pytest
 
 import formulations
-import solvers
 from benchmark.simulate import closed_loop, open_loop
 from tests_helpers import DEFAULTS_TIMES, bench_info
+from tools.defaults_study import CONFIGS, compile_config, interleaved
 
-CONFIGS = [
-    "sur",
-    "sur[nlp=fatrop]",
-    "sur[nlp=ipopt]",
-    "sur[jit=off]",
-    "sur[nlp=fatrop,jit=off]",
-    "sur[nlp=ipopt,jit=off]",
-]
-"""The default first."""
 SEPARABLE = ("nsb_static", "nsb_dynamic", "nsb_crossing_3", "nsb_crossing_10", "nsb_crossing_30")
 """Scenarios of several agents that separate: they also get ``sur[decompose=false]`` (elsewhere
 the NLP is one anyway; the test checks that these do separate)."""
@@ -87,8 +75,6 @@ CLOSED_LOOP_SMALL_S = {"nsb_static": 0.5, "nsb_dynamic": 0.5, "nsb_encounter": 0
 
 OPEN_LOOP_ROUNDS = 5
 CLOSED_LOOP_ROUNDS = 3
-SLOW = 2.0
-"""After a round, a configuration this many times slower than the best is not run again."""
 
 
 def _problem(scenario: str, enabled: bool):
@@ -100,27 +86,6 @@ def _problem(scenario: str, enabled: bool):
     return formulations.build(scenario, **options)
 
 
-def _compile(config: str, problem):
-    name, options = solvers.parse_spec(config)
-    start = time.perf_counter()
-    compiled = solvers.create(name, **options).compile(problem)
-    return compiled, time.perf_counter() - start
-
-
-def _interleaved(compiled: dict, run, rounds: int) -> tuple[dict[str, float], dict[str, dict]]:
-    """Each configuration's best time (ms) over ``rounds`` interleaved rounds, and its last run's quality."""
-    times: dict[str, list[float]] = {config: [] for config in compiled}
-    quality: dict[str, dict] = {}
-    for r in range(rounds):
-        best = min((min(t) for t in times.values() if t), default=np.inf)
-        for config, solver in compiled.items():
-            if r and min(times[config]) > SLOW * best:
-                continue
-            time_ms, quality[config] = run(solver)
-            times[config].append(time_ms)
-    return {config: min(t) for config, t in times.items()}, quality
-
-
 @pytest.mark.parametrize("scenario", SCENARIOS)
 def test_bench_sur_defaults(benchmark, enabled, monkeypatch, scenario):
     if enabled:  # the defaults users get: jit=auto compiles the NLP functions (cached on disk)
@@ -128,7 +93,7 @@ def test_bench_sur_defaults(benchmark, enabled, monkeypatch, scenario):
     problem = _problem(scenario, enabled)
     assert (problem.separability() == "" and problem.n_groups > 1) == (scenario in SEPARABLE), scenario
     configs = CONFIGS + (["sur[decompose=false]"] if scenario in SEPARABLE else [])
-    built = {config: _compile(config, problem) for config in configs}
+    built = {config: compile_config(config, problem) for config in configs}
     compiled = {config: solver for config, (solver, _) in built.items()}
 
     def one_solve(solver):
@@ -141,8 +106,8 @@ def test_bench_sur_defaults(benchmark, enabled, monkeypatch, scenario):
 
     def measure():
         return {
-            "open_loop": _interleaved(compiled, one_solve, OPEN_LOOP_ROUNDS if enabled else 1),
-            "closed_loop": _interleaved(compiled, one_run, CLOSED_LOOP_ROUNDS if enabled else 1),
+            "open_loop": interleaved(compiled, one_solve, OPEN_LOOP_ROUNDS if enabled else 1),
+            "closed_loop": interleaved(compiled, one_run, CLOSED_LOOP_ROUNDS if enabled else 1),
         }
 
     results = benchmark.pedantic(measure, rounds=1, iterations=1)

@@ -1,0 +1,115 @@
+"""The defaults study (``python -m tools.defaults_study``): its summary on rows with known answers,
+and a tiny run end to end whose table is made of the rows it ran (written beside it as CSV)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pandas as pd
+import pytest
+
+import solvers
+from benchmark.metrics import metrics
+from benchmark.simulate import closed_loop
+from formulations.random_switched import random_switched
+from tools.defaults_study import distribution, main, markdown, per_problem
+
+FASTEST_CASES = pd.DataFrame(
+    [
+        ("a", "sur", "ok", 10.0),
+        ("a", "sur[nlp=fatrop]", "ok", 8.0),
+        ("a", "sur[nlp=ipopt]", "ok", 20.0),
+        ("b", "sur", "limit", 5.0),
+        ("b", "sur[nlp=fatrop]", "limit", 4.0),
+        ("b", "sur[nlp=ipopt]", "ok", 30.0),
+        ("c", "sur", "ok", 40.0),
+        ("c", "sur[nlp=fatrop]", "ok", 20.0),
+        ("c", "sur[nlp=ipopt]", "error", math.inf),
+    ],
+    columns=["problem", "config", "status", "mean_step_ms"],
+).assign(family="random_switched", nlp="fatrop", message="")
+
+
+def test_the_summary_of_rows_with_known_answers():
+    table = per_problem(FASTEST_CASES).set_index("problem")
+    assert table.loc["a", "fastest"] == "sur[nlp=fatrop]" and table.loc["a", "ratio"] == pytest.approx(1.25)
+    assert table.loc["b", "fastest"] == "sur[nlp=ipopt]" and math.isnan(table.loc["b", "ratio"])  # a limit default
+    assert table.loc["c", "fastest"] == "sur[nlp=fatrop]" and table.loc["c", "ratio"] == pytest.approx(2.0)
+    assert list(table["default_failed_other_converged"]) == [False, True, False]
+    lines = distribution(per_problem(FASTEST_CASES))
+    assert lines[0] == "- problems: 3; the default converged on 2"
+    assert lines[1] == "- default within 1.5x of the fastest converged configuration: 1 of 2 (50%)"
+    assert lines[2] == "- worst ratios: `c` 2.00 (`sur[nlp=fatrop]`), `a` 1.25 (`sur[nlp=fatrop]`)"
+    assert lines[3].endswith(": 1: `b` (limit)")
+    text = markdown(FASTEST_CASES, "python -m tools.defaults_study", steps=3, rounds=1)
+    assert "| `b` | random_switched | limit | fatrop | 5 | `sur[nlp=ipopt]` | 30 | — |" in text
+
+
+def _table_lines(text: str) -> dict[str, list[str]]:
+    """The per-problem rows of the document's table, by problem, as lists of cells."""
+    out = {}
+    for line in text.splitlines():
+        if line.startswith("| `"):
+            cells = [c.strip() for c in line.strip("|").split("|")]
+            out[cells[0].strip("`")] = cells
+    return out
+
+
+def test_a_tiny_run_writes_the_table_of_the_rows_it_ran(tmp_path, capsys):
+    out = tmp_path / "study.md"
+    args = ["--instances", "2", "--steps", "3", "--jit", "off", "--library", "none", "--no-vehicle"]
+    assert main([*args, "--rounds", "1", "--n-intervals", "8", "--out", str(out)]) == 0
+    text, rows = out.read_text(), pd.read_csv(out.with_suffix(".csv"))
+    assert text in capsys.readouterr().out
+    labels = ["random_switched[n_intervals=8,seed=0]", "random_switched[n_intervals=8,seed=1]"]
+    assert list(rows["problem"].unique()) == labels
+    assert sorted(set(rows["config"])) == ["sur", "sur[nlp=fatrop]", "sur[nlp=ipopt]"]  # jit off: no jit=off twins
+    for seed, label in enumerate(labels):
+        problem = random_switched(seed=seed, n_intervals=8)
+        mine = rows[rows["problem"] == label]
+        assert (mine["nx"] == problem.nx).all() and (mine["nw"] == problem.nw).all() and (mine["N"] == 8).all()
+        assert (mine["n_steps"] == 3).all() and (mine["mean_step_ms"] > 0).all()
+        # the row is the closed loop it says: the same run again gives its cost
+        again = closed_loop(problem, solvers.create("sur", nlp="ipopt").compile(problem), t_final_s=3 * problem.dt_s)
+        ipopt = mine[mine["config"] == "sur[nlp=ipopt]"].iloc[0]
+        assert ipopt["cost"] == pytest.approx(metrics(problem, again)["cost"], rel=1e-9)
+    table = _table_lines(text)
+    assert set(table) == set(labels)
+    for label, cells in table.items():
+        mine = rows[rows["problem"] == label].set_index("config")
+        default = mine.loc["sur"]
+        assert cells[2] == default["status"] and cells[3] == default["nlp"]
+        assert cells[4] == f"{default['mean_step_ms']:.3g}"
+        ok = mine[mine["status"] == "ok"]["mean_step_ms"]
+        assert cells[5] == f"`{ok.idxmin()}`" and cells[6] == f"{ok.min():.3g}"
+        ratio = default["mean_step_ms"] / ok.min()
+        assert cells[7] == (f"{ratio:.2f}" if default["status"] == "ok" else "—")
+    rated = [
+        rows[(rows["problem"] == p) & (rows["config"] == "sur")]["mean_step_ms"].iloc[0]
+        / rows[(rows["problem"] == p) & (rows["status"] == "ok")]["mean_step_ms"].min()
+        for p in labels
+        if (rows[(rows["problem"] == p) & (rows["config"] == "sur")]["status"] == "ok").all()
+    ]
+    within = int(np.sum(np.array(rated) <= 1.5))
+    assert f"configuration: {within} of {len(rated)}" in text
+
+
+@pytest.mark.parametrize(
+    "argv, word",
+    [
+        (["--configs", "sur[nlp=ipopt],sur"], "--configs"),
+        (["--configs", "sur,sur[nlp=nonsense]"], "--configs"),
+        (["--configs", "sur,sur[nlp=ipopt"], "--configs"),
+        (["--library", "no_such_problem"], "--library"),
+        (["--instances", "-1"], "--instances"),
+        (["--steps", "0"], "--steps"),
+        (["--instances", "0", "--library", "none", "--no-vehicle"], "nothing to run"),
+    ],
+)
+def test_bad_options_exit_2_naming_them(argv, word, tmp_path, capsys):
+    with pytest.raises(SystemExit) as exc:
+        main([*argv, "--out", str(tmp_path / "x.md")])
+    assert exc.value.code == 2
+    assert word in capsys.readouterr().err
+    assert not (tmp_path / "x.md").exists()

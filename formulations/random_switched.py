@@ -22,6 +22,10 @@ reads is ``k = (i + 1 + j mod (n - 1)) mod n``, never i. Every number is a fract
   M >= 3, mode m1 pushes x_2 down the same way and is allowed only while x_2 >= d;
 - the other modes push with 0.3..1.3 a_i B_i: some of them break a bound if held, others do not.
 
+The NLP integrates with one explicit Euler step per interval (the Problem's default, and a tenth
+of RK4's NLP: about 40 000 instructions of C against 390 000 for 4 states and 3 modes at N = 30);
+the plant with RK4, 4 steps per interval.
+
 Compile sharing: with ``n_states``, ``n_modes``, ``n_intervals`` and ``controls`` given, every seed
 gives the same sequence of CasADi operations (which term goes where depends on the structure
 only); the seed draws numbers only, from ranges away from 0 and +-1 so that CasADi simplifies
@@ -192,12 +196,13 @@ def random_switched(
     controls: bool = False,
     dt_s: float = 0.1,
     t_final_s: float | None = None,
-    integrator: str = "rk4",
+    integrator: str = "euler",
 ) -> Problem:
     """One instance of the family (see the module docstring). ``n_states``, ``n_modes``,
     ``n_intervals``: None draws them from the seed; ``controls``: one continuous control u in
     [-1, 1] on the last state; ``dt_s``: interval length (s); ``t_final_s``: closed-loop run length
-    (default the horizon, N dt_s)."""
+    (default the horizon, N dt_s); ``integrator``: the NLP's (the plant integrates with RK4, 4 steps
+    per interval)."""
     if not isinstance(controls, (bool, np.bool_)):
         raise ProblemError(f"controls: expected true or false, got {controls!r}")
     if isinstance(dt_s, bool) or not isinstance(dt_s, (int, float)) or not 0 < dt_s <= MAX_DT_S:
@@ -237,7 +242,6 @@ def random_switched(
         stage_cost=_cost(numbers, x, u, t),
         path_constraints=constraints,
         integrator=integrator,
-        plant_integrator=integrator,
         description=f"random switched, {n} states, {m} modes{', a control' if controls else ''} (seed {seed})",
         metadata={"seed": seed, "numbers": numbers, "safe_mode": "safe"},
     )

@@ -13,7 +13,7 @@ import solvers
 from benchmark.metrics import metrics
 from benchmark.simulate import closed_loop
 from formulations.random_switched import random_switched
-from tools.defaults_study import distribution, main, markdown, per_problem
+from tools.defaults_study import distribution, interleaved, main, markdown, per_problem
 
 FASTEST_CASES = pd.DataFrame(
     [
@@ -43,7 +43,21 @@ def test_the_summary_of_rows_with_known_answers():
     assert lines[2] == "- worst ratios: `c` 2.00 (`sur[nlp=fatrop]`), `a` 1.25 (`sur[nlp=fatrop]`)"
     assert lines[3].endswith(": 1: `b` (limit)")
     text = markdown(FASTEST_CASES, "python -m tools.defaults_study", steps=3, rounds=1)
-    assert "| `b` | random_switched | limit | fatrop | 5 | `sur[nlp=ipopt]` | 30 | — |" in text
+    assert "| `b` | random_switched | limit | fatrop | 5 | — | `sur[nlp=ipopt]` | 30 | — |" in text
+
+
+def test_interleaved_rounds_keep_the_best_time_drop_slow_configurations_but_not_the_kept_ones():
+    times = {"fast": [5.0, 3.0, 4.0], "slow": [20.0, 1.0, 1.0], "default": [30.0, 9.0, 12.0]}
+    calls = {name: 0 for name in times}
+
+    def run(name):
+        calls[name] += 1
+        return times[name][calls[name] - 1], {"status": "ok", "round": calls[name]}
+
+    best, quality = interleaved({name: name for name in times}, run, rounds=3, keep={"default"})
+    assert calls == {"fast": 3, "slow": 1, "default": 3}  # slow: 20 > 2 x 5 after round 1, never again
+    assert best == {"fast": 3.0, "slow": 20.0, "default": 9.0}
+    assert quality["default"]["round"] == 3 and quality["slow"]["round"] == 1
 
 
 def _table_lines(text: str) -> dict[str, list[str]]:
@@ -80,11 +94,11 @@ def test_a_tiny_run_writes_the_table_of_the_rows_it_ran(tmp_path, capsys):
         mine = rows[rows["problem"] == label].set_index("config")
         default = mine.loc["sur"]
         assert cells[2] == default["status"] and cells[3] == default["nlp"]
-        assert cells[4] == f"{default['mean_step_ms']:.3g}"
+        assert cells[4] == f"{default['mean_step_ms']:.3g}" and cells[5] == f"{default['compile_s']:.3g}"
         ok = mine[mine["status"] == "ok"]["mean_step_ms"]
-        assert cells[5] == f"`{ok.idxmin()}`" and cells[6] == f"{ok.min():.3g}"
+        assert cells[6] == f"`{ok.idxmin()}`" and cells[7] == f"{ok.min():.3g}"
         ratio = default["mean_step_ms"] / ok.min()
-        assert cells[7] == (f"{ratio:.2f}" if default["status"] == "ok" else "—")
+        assert cells[8] == (f"{ratio:.2f}" if default["status"] == "ok" else "—")
     rated = [
         rows[(rows["problem"] == p) & (rows["config"] == "sur")]["mean_step_ms"].iloc[0]
         / rows[(rows["problem"] == p) & (rows["status"] == "ok")]["mean_step_ms"].min()

@@ -24,7 +24,7 @@ import argparse
 import os
 import sys
 import time
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Collection, Iterator, Sequence
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
@@ -76,16 +76,21 @@ def compile_config(config: str, problem: Problem):
 
 
 def interleaved(
-    compiled: dict, run: Callable[[Any], tuple[float, dict]], rounds: int, slow: float = SLOW
+    compiled: dict,
+    run: Callable[[Any], tuple[float, dict]],
+    rounds: int,
+    slow: float = SLOW,
+    keep: Collection[str] = (),
 ) -> tuple[dict[str, float], dict[str, dict]]:
     """Each configuration's best time (ms) over ``rounds`` interleaved rounds, and its last run's
-    quality; after a round, one more than ``slow`` times the best is not run again."""
+    quality; after a round, one more than ``slow`` times the best is not run again (unless it is
+    in ``keep``: the configuration under study gets every round)."""
     times: dict[str, list[float]] = {config: [] for config in compiled}
     quality: dict[str, dict] = {}
     for r in range(rounds):
         best = min((min(t) for t in times.values() if t), default=np.inf)
         for config, solver in compiled.items():
-            if r and min(times[config]) > slow * best:
+            if r and config not in keep and min(times[config]) > slow * best:
                 continue
             time_ms, quality[config] = run(solver)
             times[config].append(time_ms)
@@ -166,7 +171,8 @@ def study_problem(
             continue
         nlp = getattr(compiled[config], "nlp_solver", "")
         rows[config] = {"compile_s": compile_s, "nlp": nlp() if callable(nlp) else nlp}
-    times, quality = interleaved(compiled, _closed_loop(problem, steps), rounds) if compiled else ({}, {})
+    run = _closed_loop(problem, steps)
+    times, quality = interleaved(compiled, run, rounds, keep={DEFAULT}) if compiled else ({}, {})
     out = []
     for config, row in rows.items():
         ms = times.get(config, np.inf)
@@ -227,6 +233,7 @@ def per_problem(rows: pd.DataFrame) -> pd.DataFrame:
                 "default_status": "missing" if default is None else default["status"],
                 "default_nlp": "" if default is None else default["nlp"],
                 "default_ms": np.nan if default is None else float(default["mean_step_ms"]),
+                "default_compile_s": np.nan if default is None else float(default.get("compile_s", np.nan)),
                 "fastest": "" if fastest is None else fastest["config"],
                 "fastest_ms": np.nan if fastest is None else float(fastest["mean_step_ms"]),
                 "ratio": float(default["mean_step_ms"]) / float(fastest["mean_step_ms"])
@@ -274,20 +281,33 @@ def markdown(rows: pd.DataFrame, command: str, steps: int, rounds: int) -> str:
             r.default_status,
             r.default_nlp,
             _ms(r.default_ms),
+            _ms(r.default_compile_s),
             f"`{r.fastest}`" if r.fastest else "—",
             _ms(r.fastest_ms),
             "—" if not np.isfinite(r.ratio) else f"{r.ratio:.2f}",
         ]
         for r in table.itertuples()
     )
-    columns = ["problem", "family", "default status", "NLP chosen", "default ms", "fastest converged", "ms", "ratio"]
+    columns = [
+        "problem",
+        "family",
+        "default status",
+        "NLP chosen",
+        "default ms",
+        "default compile s",
+        "fastest converged",
+        "ms",
+        "ratio",
+    ]
     parts = [
         "# `sur`'s defaults on random and shipped problems (closed loop)\n",
         f"Made by `{command}` on {now_iso()} ({info['cpu']}, {info['cores']} cores): closed loops of "
         f"{steps} samples, configurations {', '.join(f'`{c}`' for c in sorted(set(rows['config'])))} "
         f"compiled once per problem and timed interleaved ({rounds} rounds, each configuration's best; "
-        f"one more than {SLOW:g} times the best after a round is not run again). Times are mean ms per "
-        "step; `fastest converged` is the fastest configuration whose steps were all `ok`.\n",
+        f"one other than the default more than {SLOW:g} times the best after a round is not run again). "
+        "Times are mean ms per step; `fastest converged` is the fastest configuration whose steps were "
+        "all `ok`. The default's compile time includes `nlp=auto`'s warm-up and the C compiler for "
+        "libraries not yet in the cache (which the configurations after it may then load).\n",
         markdown_grid(columns, cells) + "\n",
         "## Distribution\n",
         "All problems:\n",
@@ -329,7 +349,7 @@ def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="python -m tools.defaults_study", description=__doc__.split("\n")[0])
     parser.add_argument("--instances", type=int, default=30, help="random_switched instances, seeds 0..K-1 (30)")
     parser.add_argument("--steps", type=_positive_int, default=10, help="closed-loop samples per run (10)")
-    parser.add_argument("--rounds", type=_positive_int, default=2, help="interleaved timing rounds (2)")
+    parser.add_argument("--rounds", type=_positive_int, default=3, help="interleaved timing rounds (3)")
     parser.add_argument("--library", default="all", help="shipped scenarios: all, none, or a comma-separated list")
     parser.add_argument("--vehicle", action=argparse.BooleanOptionalAction, default=True, help="include vehicle_gears")
     parser.add_argument("--configs", default=",".join(CONFIGS), help="sur configurations, the default `sur` first")

@@ -26,13 +26,15 @@ FASTEST_CASES = pd.DataFrame(
         ("c", "sur", "ok", 40.0),
         ("c", "sur[nlp=fatrop]", "ok", 20.0),
         ("c", "sur[nlp=ipopt]", "error", math.inf),
+        ("d", "sur", "skipped", math.nan),
     ],
     columns=["problem", "config", "status", "mean_step_ms"],
-).assign(family="random_switched", nlp="fatrop", message="")
+).assign(family="random_switched", nlp="fatrop", message=["", "", "", "", "", "", "", "", "", "why not"])
 
 
 def test_the_summary_of_rows_with_known_answers():
     table = per_problem(FASTEST_CASES).set_index("problem")
+    assert list(table.index) == ["a", "b", "c"]  # d did not run
     assert table.loc["a", "fastest"] == "sur[nlp=fatrop]" and table.loc["a", "ratio"] == pytest.approx(1.25)
     assert table.loc["b", "fastest"] == "sur[nlp=ipopt]" and math.isnan(table.loc["b", "ratio"])  # a limit default
     assert table.loc["c", "fastest"] == "sur[nlp=fatrop]" and table.loc["c", "ratio"] == pytest.approx(2.0)
@@ -44,6 +46,7 @@ def test_the_summary_of_rows_with_known_answers():
     assert lines[3].endswith(": 1: `b` (limit)")
     text = markdown(FASTEST_CASES, "python -m tools.defaults_study", steps=3, rounds=1)
     assert "| `b` | random_switched | limit | fatrop | 5 | — | `sur[nlp=ipopt]` | 30 | — |" in text
+    assert "| `d` |" not in text and "Not run: `d` (why not)." in text
 
 
 def test_interleaved_rounds_keep_the_best_time_drop_slow_configurations_but_not_the_kept_ones():
@@ -72,12 +75,25 @@ def _table_lines(text: str) -> dict[str, list[str]]:
 
 def test_a_tiny_run_writes_the_table_of_the_rows_it_ran(tmp_path, capsys):
     out = tmp_path / "study.md"
-    args = ["--instances", "2", "--steps", "3", "--jit", "off", "--library", "none", "--no-vehicle"]
+    args = [
+        "--instances",
+        "2",
+        "--steps",
+        "3",
+        "--jit",
+        "off",
+        "--library",
+        "double_integrator_min_time",
+        "--no-vehicle",
+    ]
     assert main([*args, "--rounds", "1", "--n-intervals", "8", "--out", str(out)]) == 0
     text, rows = out.read_text(), pd.read_csv(out.with_suffix(".csv"))
     assert text in capsys.readouterr().out
     labels = ["random_switched[n_intervals=8,seed=0]", "random_switched[n_intervals=8,seed=1]"]
-    assert list(rows["problem"].unique()) == labels
+    assert list(rows["problem"].unique()) == [*labels, "double_integrator_min_time"]
+    assert list(rows[rows["problem"] == "double_integrator_min_time"]["status"]) == ["skipped"]
+    assert "Not run: `double_integrator_min_time` (free end time: open loop only)." in text
+    rows = rows[rows["status"] != "skipped"]
     assert sorted(set(rows["config"])) == ["sur", "sur[nlp=fatrop]", "sur[nlp=ipopt]"]  # jit off: no jit=off twins
     for seed, label in enumerate(labels):
         problem = random_switched(seed=seed, n_intervals=8)

@@ -64,6 +64,8 @@ VEHICLE = "vehicle_gears"
 MODULES = {RANDOM: "formulations.random_switched:random_switched", VEHICLE: "formulations.vehicle:vehicle_gears"}
 """The two by module path where the installed entry points do not have them yet."""
 JIT_ENV = "MIOCP_BENCH_JIT"
+SKIPPED = "skipped"
+FREE = "free end time: open loop only"
 
 
 # --------------------------------------------------------------------------- compile and time
@@ -187,7 +189,8 @@ def run_study(
     rounds: int,
     progress: Callable[[str], None] = print,
 ) -> pd.DataFrame:
-    """All rows, one per problem and configuration (a problem that does not build is one error row)."""
+    """All rows, one per problem and configuration (a problem that does not build is one error row,
+    one that cannot run closed loop one ``skipped`` row)."""
     rows: list[dict] = []
     for family, label, build in items:
         start = time.perf_counter()
@@ -198,7 +201,8 @@ def run_study(
             progress(f"{label}: does not build: {exc}")
             continue
         if problem.free_end_time is not None:
-            progress(f"{label}: skipped (free end time: open loop only)")
+            rows.append({"family": family, "problem": label, "config": DEFAULT, "status": SKIPPED, "message": FREE})
+            progress(f"{label}: skipped ({FREE})")
             continue
         found = study_problem(family, label, problem, configs, steps, rounds)
         rows += found
@@ -220,7 +224,7 @@ def per_problem(rows: pd.DataFrame) -> pd.DataFrame:
     """Per problem: the default's status, NLP and mean step, the fastest converged configuration
     (status ok, finite time), its mean step, and the default's ratio to it (NaN unless both exist)."""
     out = []
-    for label, group in rows.groupby("problem", sort=False):
+    for label, group in rows[rows["status"] != SKIPPED].groupby("problem", sort=False):
         by_config = group.set_index("config")
         default = by_config.loc[DEFAULT] if DEFAULT in by_config.index else None
         converged = group[(group["status"] == "ok") & np.isfinite(group["mean_step_ms"].astype(float))]
@@ -242,7 +246,8 @@ def per_problem(rows: pd.DataFrame) -> pd.DataFrame:
                 "default_failed_other_converged": not default_ok and fastest is not None,
             }
         )
-    return pd.DataFrame(out)
+    columns = ["family", "problem", "default_status", "default_nlp", "default_ms", "default_compile_s", "fastest"]
+    return pd.DataFrame(out, columns=[*columns, "fastest_ms", "ratio", "default_failed_other_converged"])
 
 
 def _ms(value: float) -> str:
@@ -303,12 +308,19 @@ def markdown(rows: pd.DataFrame, command: str, steps: int, rounds: int) -> str:
         "# `sur`'s defaults on random and shipped problems (closed loop)\n",
         f"Made by `{command}` on {now_iso()} ({info['cpu']}, {info['cores']} cores): closed loops of "
         f"{steps} samples, configurations {', '.join(f'`{c}`' for c in sorted(set(rows['config'])))} "
-        f"compiled once per problem and timed interleaved ({rounds} rounds, each configuration's best; "
+        f"compiled once per problem and timed interleaved ({rounds} round{'s' * (rounds != 1)}, each "
+        "configuration's best; "
         f"one other than the default more than {SLOW:g} times the best after a round is not run again). "
         "Times are mean ms per step; `fastest converged` is the fastest configuration whose steps were "
         "all `ok`. The default's compile time includes `nlp=auto`'s warm-up and the C compiler for "
         "libraries not yet in the cache (which the configurations after it may then load).\n",
         markdown_grid(columns, cells) + "\n",
+    ]
+    skipped = rows[rows["status"] == SKIPPED]
+    if len(skipped):
+        named = ", ".join(f"`{p}` ({m})" for p, m in zip(skipped["problem"], skipped["message"]))
+        parts.append(f"Not run: {named}.\n")
+    parts += [
         "## Distribution\n",
         "All problems:\n",
         "\n".join(distribution(table)) + "\n",

@@ -23,6 +23,7 @@ import pandas as pd
 
 import formulations
 import solvers
+from formulations.errors import LimitError
 from formulations.fingerprint import problem_fingerprint
 from formulations.limits import check_nlp_memory
 from formulations.problem import Problem, ProblemError
@@ -112,7 +113,7 @@ def _expansion_problem(name: str, options: dict[str, Any]) -> Problem | None:
     """The problem solvers expand their options on (``fixed``: one run per mode); None for a
     scenario that does not build, a broken plugin or a builder whose problem fails its checks (its
     runs become error rows that say why, the other scenarios run). An unknown name, an unknown
-    option or a value of the wrong type is the user's: a ProblemError, raised."""
+    option, a value of the wrong type or a size over a limit is the user's: a ProblemError, raised."""
     try:
         scenario = formulations.get(name)
     except ProblemPluginError:
@@ -120,6 +121,8 @@ def _expansion_problem(name: str, options: dict[str, Any]) -> Problem | None:
     scenario.check_options(options)
     try:
         return scenario.build(options, seed=0)
+    except LimitError:
+        raise
     except ProblemError:
         return None
 

@@ -10,7 +10,7 @@ those keeps working.
 
 from __future__ import annotations
 
-__all__ = ["MiocpBenchError", "ProblemError"]
+__all__ = ["LimitError", "MiocpBenchError", "ProblemError"]
 
 
 class MiocpBenchError(Exception):
@@ -20,3 +20,8 @@ class MiocpBenchError(Exception):
 class ProblemError(MiocpBenchError, ValueError):
     """A problem definition is malformed; the message names the field (re-exported by
     :mod:`formulations.problem` and :mod:`formulations`)."""
+
+
+class LimitError(ProblemError):
+    """A size asked for exceeds one of :mod:`formulations.limits` (robots, obstacles, intervals,
+    memory): the user's input, refused before a run starts, not a problem that failed to build."""

@@ -12,7 +12,7 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-from .errors import ProblemError
+from .errors import LimitError, ProblemError
 
 MAX_INTERVALS = 100_000
 """``n_intervals`` of a problem (or ``solve --N``)."""
@@ -35,10 +35,10 @@ MEMORY_FRACTION = 0.8
 
 
 def check_count(name: str, value: int | float, limit: int, constant: str) -> None:
-    """A ProblemError if ``value`` exceeds ``limit``, naming the quantity and the constant to raise."""
+    """A LimitError if ``value`` exceeds ``limit``, naming the quantity and the constant to raise."""
     if value > limit:
         shown = f"{value:,}" if isinstance(value, int) else f"{value:g}"
-        raise ProblemError(
+        raise LimitError(
             f"{name}: {shown} exceeds the limit of {limit:,} "
             f"(formulations.limits.{constant}; raise it there if this machine can take it)"
         )
@@ -81,7 +81,7 @@ def check_nlp_memory(problem, substeps: int | None = None, available_bytes: int 
     )
     need = nodes * BYTES_PER_NODE
     if need > MEMORY_FRACTION * available:
-        raise ProblemError(
+        raise LimitError(
             f"{problem.name}: its NLP needs about {need / 2**30:.1f} GiB ({nodes:,} expression nodes, "
             f"n_intervals {problem.n_intervals} x substeps {substeps}), more than "
             f"{MEMORY_FRACTION:.0%} of the {available / 2**30:.1f} GiB available "

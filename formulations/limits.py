@@ -12,7 +12,7 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-from .errors import LimitError, ProblemError
+from .errors import LimitError
 
 MAX_INTERVALS = 100_000
 """``n_intervals`` of a problem (or ``solve --N``)."""

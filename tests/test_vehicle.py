@@ -13,7 +13,8 @@ from scipy.integrate import solve_ivp
 from scipy.optimize import brentq
 
 import solvers
-from benchmark.simulate import open_loop
+from benchmark.metrics import metrics
+from benchmark.simulate import closed_loop, open_loop
 from formulations import registry
 from formulations.integrators import step_function
 from formulations.problem import ProblemError
@@ -147,3 +148,19 @@ def test_the_registry_builds_it_by_spec():
     assert problem.metadata["target_mps"] == vehicle_gears(seed=2, throttle=True).metadata["target_mps"]
     entry = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["entry-points"]["miocp_bench.problems"]
     assert entry["vehicle_gears"] == SPEC
+
+
+@pytest.mark.parametrize("name", ["sur", "cia"])
+def test_a_closed_loop_with_the_throttle_keeps_gear1_below_8_mps(name):
+    """The throttle beside the gears: sur and cia round the gears, then re-solve the throttle with
+    them fixed; in closed loop gear1 runs only up to 8 m/s (its vanishing constraint, first interval
+    included) and the throttle stays in [0, 1]."""
+    problem = vehicle_gears(seed=3, n_intervals=10, horizon_s=5.0, t_final_s=6.0, throttle=True, v0_mps=6.0)
+    traj = closed_loop(problem, solvers.create(name).compile(problem))
+    assert all(s == "ok" for s in traj.step_status), traj.step_message
+    row = metrics(problem, traj)
+    assert row["max_violation"] <= 1e-6, row["worst_constraint"]
+    gear1 = np.asarray(traj.w)[:, 0] > 0.5
+    assert gear1.any() and np.all(traj.x[:-1][gear1, 1] <= 8.0 + 1e-6)  # it uses gear1, never above 8 m/s
+    assert ((traj.u >= -1e-8) & (traj.u <= 1 + 1e-8)).all()
+    assert traj.x[-1, 1] > 8.0  # and leaves it to go faster

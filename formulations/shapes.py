@@ -12,6 +12,15 @@ are the same: the replayed expressions compute the same operations on the same v
 
 Everything else that enters an NLP (grid, integrator, slack weights, bounds, mode groups) is part
 of the shape's key, so two agents of one shape differ only in what the NLP takes as inputs.
+
+When the NLP functions are compiled to C, every number goes (:func:`lift_numbers` for one
+problem, ``share_shapes(..., lift_all=True)`` per agent), not only those in which the agents of
+this problem differ: then two problems that differ only in numbers (two seeds of one family,
+two values of an option, two fleets) generate the same code too and share one cached library
+across runs. Exponents of non-integer powers and zeros stay numbers (:func:`_liftable`): they
+are structure, as CasADi differentiates and simplifies them. The lifted expressions compute the
+same values to the bit; their derivatives, which CasADi no longer folds into constants, agree
+to rounding (1e-12 on the optima of the library's problems; most are the same bits).
 """
 
 from __future__ import annotations
@@ -77,9 +86,22 @@ def _numbers_key(problem: Problem) -> str:
     )
 
 
+def _liftable(op: int, position: int, value: float) -> bool:
+    """Whether a use of a number (operand ``position`` of operation ``op``) may become a parameter.
+
+    Not an exponent of OP_CONSTPOW (``x**3.5``: CasADi differentiates it as a power with a
+    constant exponent, and simplifies small integer powers), nor a zero (CasADi drops what a
+    zero multiplies when it differentiates: a structural zero of the derivatives' sparsity).
+    Every other number enters the derivatives with the same value whether it is a constant or a
+    parameter. These stay in place and are part of the structure.
+    """
+    return value != 0.0 and not (op == ca.OP_CONSTPOW and position == 1)
+
+
 def _replay(function: ca.Function, operand: Callable[[int, float], ca.SX]) -> list[ca.SX]:
-    """The function's outputs rebuilt instruction by instruction on its own input symbols, each use
-    of a number (the k-th, in instruction order, with value v) replaced by ``operand(k, v)``.
+    """The function's outputs rebuilt instruction by instruction on its own input symbols, each
+    liftable use of a number (:func:`_liftable`; the k-th, in instruction order, with value v)
+    replaced by ``operand(k, v)``; the other numbers stay in place.
 
     Uses, not numbers: CasADi keeps one node per value, so a robot whose lane y = 2 equals its
     speed of 2 m/s has one number where the others have two; counted by use, they look the same.
@@ -90,17 +112,19 @@ def _replay(function: ca.Function, operand: Callable[[int, float], ca.SX]) -> li
     numbers: dict[int, float] = {}  # registers that hold a number
     uses = 0
 
-    def read(register: int) -> ca.SX:
+    def read(register: int, op: int, position: int) -> ca.SX:
         nonlocal uses
         if register not in numbers:
             return work[register]
+        if not _liftable(op, position, numbers[register]):
+            return ca.SX(numbers[register])
         uses += 1
         return operand(uses - 1, numbers[register])
 
     for k in range(function.n_instructions()):
         op, args, res = function.instruction_id(k), function.instruction_input(k), function.instruction_output(k)
         if op == ca.OP_OUTPUT:
-            outputs[res[0]][res[1]] = read(args[0])
+            outputs[res[0]][res[1]] = read(args[0], op, 0)
             continue
         if op == ca.OP_CONST:
             numbers[res[0]] = function.instruction_constant(k)
@@ -108,9 +132,9 @@ def _replay(function: ca.Function, operand: Callable[[int, float], ca.SX]) -> li
         if op == ca.OP_INPUT:
             value = inputs[args[0]][args[1]]
         elif len(args) == 1 and len(res) == 1:
-            value = ca.SX.unary(op, read(args[0]))
+            value = ca.SX.unary(op, read(args[0], op, 0))
         elif len(args) == 2 and len(res) == 1:
-            value = ca.SX.binary(op, read(args[0]), read(args[1]))
+            value = ca.SX.binary(op, read(args[0], op, 0), read(args[1], op, 1))
         else:
             raise _NotReplayable(f"instruction {k} (operation {op})")
         numbers.pop(res[0], None)
@@ -119,8 +143,8 @@ def _replay(function: ca.Function, operand: Callable[[int, float], ca.SX]) -> li
 
 
 def _structure(function: ca.Function) -> tuple[tuple, np.ndarray]:
-    """The function's operations with every use of a number a symbol of its own (hashable), and
-    the numbers in order of use."""
+    """The function's operations with every liftable use of a number a symbol of its own and the
+    other numbers' values (hashable), and the liftable numbers in order of use."""
     values: list[float] = []
     symbols: list[ca.SX] = []
 
@@ -133,28 +157,44 @@ def _structure(function: ca.Function) -> tuple[tuple, np.ndarray]:
     inputs = [function.sx_in(i) for i in range(function.n_in())]
     neutral = ca.Function("structure", [*inputs, ca.vertcat(ca.SX(0, 1), *symbols)], outputs)
     ops = tuple(
-        (neutral.instruction_id(k), tuple(neutral.instruction_input(k)), tuple(neutral.instruction_output(k)))
+        (
+            neutral.instruction_id(k),
+            tuple(neutral.instruction_input(k)),
+            tuple(neutral.instruction_output(k)),
+            neutral.instruction_constant(k) if neutral.instruction_id(k) == ca.OP_CONST else None,
+        )
         for k in range(neutral.n_instructions())
     )
     sparsities = tuple(neutral.sparsity_out(i).serialize() for i in range(neutral.n_out()))
     return (ops, sparsities), np.asarray(values, float)
 
 
-def _with_constants(sub: SubProblem, function: ca.Function, columns: np.ndarray, values: np.ndarray) -> SubProblem:
-    """``sub`` with the numbers at ``columns`` (positions among its function's uses of numbers) as
-    new parameters after its own, set to ``values``."""
-    pr = sub.problem
-    symbols = ca.SX.sym(f"{sub.agent.name}_constant", len(columns))
-    lifted = {int(c): symbols[m] for m, c in enumerate(columns)}
-    exprs = _replay(function, lambda k, value: lifted.get(k, ca.SX(value)))
+def _lifted(
+    problem: Problem, function: ca.Function, lift: Callable[[int], bool], prefix: str
+) -> tuple[Problem, np.ndarray]:
+    """``problem`` (``function`` is its :func:`_function`) with the liftable uses of numbers that
+    ``lift(k)`` selects as new parameters after its own (named ``<prefix>_constant<m>``, their
+    values the new entries of ``p_default``), and those values."""
+    symbols: list[ca.SX] = []
+    values: list[float] = []
+
+    def operand(k: int, value: float) -> ca.SX:
+        if not lift(k):
+            return ca.SX(value)
+        symbols.append(ca.SX.sym(f"{prefix}_constant{len(symbols)}"))
+        values.append(value)
+        return symbols[-1]
+
+    exprs = _replay(function, operand)
+    pr = problem
     n_modes, n_path = pr.nw, len(pr.path_constraints)
     mode_dynamics, (drift, stage, terminal) = exprs[:n_modes], exprs[n_modes : n_modes + 3]
     rest = exprs[n_modes + 3 :]
     mode_costs, path, term = rest[:n_modes], rest[n_modes : n_modes + n_path], rest[n_modes + n_path :]
-    problem = replace(
+    lifted = replace(
         pr,
-        p=ca.vertcat(pr.p, symbols),
-        parameter_names=[*pr.parameter_names, *(f"{sub.agent.name}_constant{m}" for m in range(len(columns)))],
+        p=ca.vertcat(pr.p, *symbols),
+        parameter_names=[*pr.parameter_names, *(f"{prefix}_constant{m}" for m in range(len(symbols)))],
         p_default=np.concatenate([np.asarray(pr.p_default, float), values]),
         mode_dynamics=mode_dynamics,
         drift=drift,
@@ -164,12 +204,39 @@ def _with_constants(sub: SubProblem, function: ca.Function, columns: np.ndarray,
         path_constraints=[replace(c, expr=e) for c, e in zip(pr.path_constraints, path)],
         terminal_constraints=[replace(c, expr=e) for c, e in zip(pr.terminal_constraints, term)],
     )
-    return replace(sub, problem=problem, constants=np.asarray(values, float))
+    return lifted, np.asarray(values, float)
 
 
-def share_shapes(subs: Sequence[SubProblem]) -> list[SubProblem]:
+def _with_constants(sub: SubProblem, function: ca.Function, columns: np.ndarray) -> SubProblem:
+    """``sub`` with the numbers at ``columns`` (positions among its function's liftable uses of
+    numbers) as new parameters after its own, set per agent (``constants``)."""
+    chosen = {int(c) for c in columns}
+    problem, values = _lifted(sub.problem, function, chosen.__contains__, sub.agent.name)
+    return replace(sub, problem=problem, constants=values)
+
+
+def lift_numbers(problem: Problem) -> tuple[Problem, np.ndarray]:
+    """``problem`` with every liftable use of a number in its expressions (:func:`_liftable`) a
+    parameter after its own, and their values (append them to ``p`` at every solve: the lifted
+    problem then computes what ``problem`` computes, to the bit).
+
+    Two problems with the same sequence of operations that differ only in numbers (two seeds of
+    one family, two values of an option) then have the same expressions of other inputs: the
+    NLP code generated from them is the same, and one compiled library serves both. A problem
+    whose expressions call other functions is returned as it is (nothing lifted).
+    """
+    try:
+        lifted, values = _lifted(problem, _function(problem), lambda k: True, "lifted")
+    except _NotReplayable:
+        return problem, np.zeros(0)
+    return (lifted, values) if values.size else (problem, values)
+
+
+def share_shapes(subs: Sequence[SubProblem], lift_all: bool = False) -> list[SubProblem]:
     """The sub-problems with ``shape`` set (agents of one shape have identical NLP functions) and,
-    within a shape, the numbers in which the agents differ lifted into parameters (``constants``).
+    within a shape, the numbers in which the agents differ lifted into parameters (``constants``);
+    with ``lift_all``, every liftable number of every agent (as :func:`lift_numbers` does), so
+    that another problem whose agents differ only in numbers generates the same NLP code too.
 
     Agents whose expressions are not the same sequence of operations keep their numbers and get
     a shape of their own (e.g. a robot whose lane is at y = 0, where ``0 - y`` was simplified away).
@@ -185,9 +252,9 @@ def share_shapes(subs: Sequence[SubProblem]) -> list[SubProblem]:
     for sub, function, (_, constants), shape in zip(subs, functions, traces, shapes):
         members = [b for b, other in enumerate(shapes) if other == shape]
         table = np.array([traces[b][1] for b in members]).reshape(len(members), -1)
-        columns = np.flatnonzero((table != table[0]).any(axis=0))
+        columns = np.arange(constants.size) if lift_all else np.flatnonzero((table != table[0]).any(axis=0))
         shaped = replace(sub, shape=shape)
         if columns.size:
-            shaped = _with_constants(shaped, function, columns, constants[columns])
+            shaped = _with_constants(shaped, function, columns)
         out.append(shaped)
     return out

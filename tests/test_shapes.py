@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+import functools
 import os
 import tempfile
 import warnings
 from pathlib import Path
+from types import SimpleNamespace
 
 import casadi as ca
 import numpy as np
@@ -18,18 +20,19 @@ import solvers
 from benchmark.simulate import closed_loop
 from formulations import Agent, ModeGroup, PathConstraint, Problem
 from formulations.decompose import decompose
-from formulations.shapes import share_shapes
+from formulations.shapes import lift_numbers, share_shapes
 from solvers.transcription import jit
 from solvers.transcription.nlp import RelaxedNlp
+from tests_helpers import toy_problem
 
 
-def fleet(targets=(0.7, -0.4, 1.3), slack_weights=None, odd_one: bool = False) -> Problem:
-    """n 1-D agents x_i' = w_up - w_down, cost (x_i - r_i)^2 with each agent's target r_i a number
-    in its expressions (not a parameter), soft floors x_i >= -1; ``odd_one`` gives the last agent
-    a sin in its cost (another structure)."""
+def fleet(targets=(0.7, -0.4, 1.3), slack_weights=None, odd_one: bool = False, rate: float = 0.1) -> Problem:
+    """n 1-D agents x_i' = w_up - w_down, cost (x_i - r_i - rate t)^2 with each agent's target r_i a
+    number in its expressions (not a parameter), soft floors x_i >= -1; ``odd_one`` gives the last
+    agent a sin in its cost (another structure)."""
     n = len(targets)
     x, w, t = ca.SX.sym("x", n), ca.SX.sym("w", 2 * n), ca.SX.sym("t")
-    terms = [(x[i] - r - 0.1 * t) ** 2 for i, r in enumerate(targets)]
+    terms = [(x[i] - r - rate * t) ** 2 for i, r in enumerate(targets)]
     if odd_one:
         terms[-1] = ca.sin(x[n - 1] - targets[-1]) ** 2
     fields = []
@@ -164,3 +167,107 @@ def test_agents_sharing_one_agents_solvers_give_the_closed_loop_of_their_own_sol
     np.testing.assert_array_equal(shared.w, own.w)
     np.testing.assert_array_equal(shared.x, own.x)
     np.testing.assert_array_equal(shared.w_rel, own.w_rel)
+
+
+# --------------------------------------------------------------------------- every number lifted (jit)
+LIFTED = ("switched_lq", "fuller", "egerstedt", "nsb_static")
+
+
+@functools.cache
+def _lifted(name: str) -> tuple[Problem, Problem, np.ndarray]:
+    problem = formulations.build(name)
+    return (problem, *lift_numbers(problem))
+
+
+def _all_functions(pr: Problem) -> list[tuple[ca.Function, tuple[str, ...]]]:
+    state_control = ("x", "u", "p", "t")
+    return [
+        (pr.xdot_function, ("x", "w", "u", "p", "t")),
+        *((f, state_control) for f in (pr.stage_cost_function, pr.mode_cost_function)),
+        *((f, state_control) for f in (pr.soft_constraint_function, pr.hard_constraint_function)),
+        *((f, ("x", "p", "t")) for f in (pr.terminal_cost_function, pr.terminal_constraint_function)),
+    ]
+
+
+@settings(max_examples=25, deadline=None)
+@given(st.floats(-5, 5), st.floats(0, 1), st.floats(0, 12), st.floats(-3, 3))
+def test_a_lifted_problem_computes_the_same_values_to_the_bit(x, w, t, shift):
+    """Every expression of a library problem, with all its numbers lifted into parameters set to
+    their values, gives the bits of the problem with the numbers in place."""
+    for name in LIFTED:
+        problem, lifted, constants = _lifted(name)
+        assert constants.size > 0 and lifted.np_ == problem.np_ + constants.size
+        p = np.asarray(problem.p_default, float) + shift
+        plain = {"x": np.full(problem.nx, x), "w": np.full(problem.nw, w), "u": problem.u_init, "p": p, "t": t}
+        with_constants = {**plain, "p": np.concatenate([p, constants])}
+        for (fa, names), (fb, _) in zip(_all_functions(problem), _all_functions(lifted)):
+            a = fa(*(plain[n] for n in names))
+            b = fb(*(with_constants[n] for n in names))
+            np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+
+
+def _powered(exponent: float, target: float) -> Problem:
+    """The toy problem with the cost (x - target)^2 + 0.05 |x|^exponent + 0.1 max(x, 0)."""
+    x = ca.SX.sym("x")
+    cost = (x - target) ** 2 + 0.05 * ca.fabs(x) ** exponent + 0.1 * ca.fmax(x, 0)
+    return toy_problem(x=x, stage_cost=cost, terminal_cost=2 * x**2)
+
+
+def test_exponents_and_zeros_stay_in_place_and_other_numbers_give_the_same_code():
+    """A non-integer exponent (OP_CONSTPOW) and a zero are structure: they stay numbers, and
+    another exponent is other code; another target is the same code. The derivatives the NLP
+    solvers evaluate keep their sparsity and values."""
+    problem = _powered(3.5, 0.3)
+    lifted, constants = lift_numbers(problem)
+    assert 0.3 in constants and 0.05 in constants and 3.5 not in constants and 0.0 not in constants
+    assert _nlp_code(lift_numbers(_powered(3.5, -0.7))[0]) == _nlp_code(lifted)
+    assert _nlp_code(lift_numbers(_powered(2.5, 0.3))[0]) != _nlp_code(lifted)
+    a, b = RelaxedNlp(problem, solver=None), RelaxedNlp(lifted, solver=None)
+    hessians = [_lagrangian_hessian(nlp) for nlp in (a, b)]
+    assert hessians[0].sparsity_out(0) == hessians[1].sparsity_out(0)
+    rng = np.random.default_rng(3)
+    for _ in range(5):
+        z, lam = rng.uniform(-2, 2, a.n_var), rng.uniform(-1, 1, a.lbg.size)
+        pa, pb = np.r_[problem.x0, 0.1], np.r_[problem.x0, constants, 0.1]
+        np.testing.assert_allclose(
+            np.asarray(hessians[0](z, pa, lam).nonzeros()), np.asarray(hessians[1](z, pb, lam).nonzeros()), rtol=1e-14
+        )
+
+
+def _lagrangian_hessian(nlp: RelaxedNlp) -> ca.Function:
+    e = nlp.expressions
+    lam = ca.SX.sym("lam", e["g"].numel())
+    hessian = ca.hessian(e["f"] + ca.dot(lam, e["g"]), e["x"])[0]
+    return ca.Function("lagrangian_hessian", [e["x"], e["p"], lam], [hessian])
+
+
+def _nlp_code(problem: Problem) -> str:
+    return _code(SimpleNamespace(problem=problem))
+
+
+def test_two_seeds_of_a_family_lifted_generate_the_same_nlp_code_and_solve_alike():
+    """switched_lq's seeds draw other matrices: other C code with the numbers in place, the same
+    code with them lifted; and a solve of the lifted NLP gives the original's optimum."""
+    seeds = [formulations.build("switched_lq", seed=s, n_intervals=6) for s in (0, 1)]
+    lifted = [lift_numbers(pr) for pr in seeds]
+    assert _nlp_code(seeds[0]) != _nlp_code(seeds[1])
+    assert _nlp_code(lifted[0][0]) == _nlp_code(lifted[1][0])
+    for pr, (lp, constants) in zip(seeds, lifted):
+        for solver in ("ipopt", "fatrop"):
+            a = RelaxedNlp(pr, solver=solver).solve(pr.x0, 0.0, pr.p_default)
+            b = RelaxedNlp(lp, solver=solver).solve(pr.x0, 0.0, np.concatenate([pr.p_default, constants]))
+            assert a.status == b.status == "ok" and a.iterations == b.iterations
+            np.testing.assert_allclose(b.primal, a.primal, rtol=0, atol=1e-12)
+
+
+def test_lift_all_lifts_every_agents_numbers_and_keeps_the_shapes():
+    """With ``lift_all`` (jit), the agents of one shape keep their shape, and every number of each
+    agent is a parameter: a fleet whose agents share another rate generates the same code (by
+    default only the numbers in which its agents differ are lifted: other code)."""
+    default = share_shapes(decompose(fleet()))
+    everything = share_shapes(decompose(fleet()), lift_all=True)
+    assert [s.shape for s in everything] == [s.shape for s in default]
+    assert all(s.constants.size > d.constants.size for s, d in zip(everything, default))
+    other = share_shapes(decompose(fleet(targets=(0.2, 0.9, -1.1), rate=0.3)), lift_all=True)
+    assert _code(other[0]) == _code(everything[0])
+    assert _code(share_shapes(decompose(fleet(rate=0.3)))[0]) != _code(default[0])

@@ -8,8 +8,21 @@ compiled once into a shared library, and the solver is loaded from it
 
 Libraries are cached in :func:`cache_dir` under a hash of the generated code, the compiler, the
 flags and the CasADi version: a second run (or a second agent with the same functions) loads
-them in milliseconds; a different problem, horizon or CasADi gets new ones. Missing libraries of
-one compile are built at the same time, one compiler process per core.
+them in milliseconds; a different structure, horizon or CasADi gets new ones. Missing libraries
+of one compile are built at the same time, one compiler process per core.
+
+What is shared: before NLP functions that may be compiled are built (:func:`may_compile`),
+``sur`` turns the numbers in the problem's expressions into NLP parameters, set at every solve
+(:func:`formulations.shapes.lift_numbers`; per agent, ``share_shapes(..., lift_all=True)``).
+Two problems with the same operations, grid, integrator, mode groups and constraint kinds that
+differ only in numbers (two seeds of one family, two values of an option, two robots of one
+fleet) then generate the same code and load one library, with the same results.
+
+What is locked: a missing library is built under an exclusive lock of its cache entry
+(:mod:`solvers.transcription.cache_lock`, ``<library>.lock``). A process that finds another one
+building the same library (``--jobs 2``, two benchmark runs) waits for it and loads what it
+built instead of compiling the same code a second time; a waiter gives up after
+:data:`COMPILE_TIMEOUT_S` plus a margin and builds it itself; a holder that dies releases the lock.
 
 Modes (``sur``'s ``jit`` option, see :func:`jit_mode`): ``on`` always compiles (a
 :class:`JitWarning` when it cannot: no compiler, compile failed; the solver then stays
@@ -27,19 +40,26 @@ import subprocess
 import tempfile
 import time
 import warnings
+from collections.abc import Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
 import casadi as ca
 
+from formulations.integrators import step_function
+from formulations.problem import Problem
+
 from ..base import available_cores, notify
+from .cache_lock import entry_lock
 
 JIT_FLAGS = ("-O1", "-fPIC", "-shared")
 """gcc flags: -O1 is what pays (-O0 code runs no faster than CasADi's interpreter); -O2/-O3
 compile several times longer for a few per cent more."""
 COMPILE_TIMEOUT_S = 900.0
 """A compile that takes longer than this is abandoned (interpreted fallback)."""
+LOCK_WAIT_S = COMPILE_TIMEOUT_S + 60.0
+"""How long a process waits for another one building the same library before building it itself."""
 AUTO_MAX_INSTRUCTIONS = 400_000
 """``jit=auto`` compiles only when the solvers' NLP functions have at most this many
 instructions in all (about one line of C each; gcc -O1 builds ~10 000 per second on one core):
@@ -99,9 +119,54 @@ def n_instructions(solver: ca.Function) -> int:
     return total
 
 
+def _told_off() -> bool:
+    return os.environ.get(ENV, "").strip().lower() in ("0", "false", "no", "off")
+
+
+def instructions_estimate(problem: Problem, integrator: str | None = None, substeps: int | None = None) -> int:
+    """About how many instructions the NLP functions of ``problem`` have, from one interval: its
+    integrator step, the step's Jacobian, the stage cost's gradient and the Lagrangian's Hessian,
+    times N. Built in a fraction of a second; on the library the real count is 1.3 to 4 times it
+    (the path rows and the solver plugin's own functions are not in it)."""
+    pr = problem
+    phi = step_function(pr, integrator or pr.integrator, substeps or pr.substeps)
+    x, w, u = ca.SX.sym("x", pr.nx), ca.SX.sym("w", pr.nw), ca.SX.sym("u", pr.nu)
+    p, t, lam = ca.SX.sym("p", pr.np_), ca.SX.sym("t"), ca.SX.sym("lam", pr.nx)
+    z = ca.vertcat(x, w, u)
+    x_end, q = phi(x, w, u, p, t, pr.dt_s)
+    hessian = ca.hessian(q + ca.dot(lam, x_end), z)[0]
+    one = ca.Function("interval", [z, p, t, lam], [x_end, q, ca.jacobian(x_end, z), ca.gradient(q, z), hessian])
+    return int(one.n_instructions()) * pr.n_intervals
+
+
+ESTIMATE_MARGIN = 1.5
+"""Before an NLP is built, ``jit=auto`` takes its size to be at least this many times its
+:func:`instructions_estimate` (the real count was 1.27 to 4.2 times it on the library): an NLP
+whose numbers are not lifted for that reason is declined once built, or (rarely) compiled with
+its numbers in place, as before lifting existed."""
+
+
+def may_compile(
+    mode: str, problems: Sequence[Problem] = (), integrator: str | None = None, substeps: int | None = None
+) -> bool:
+    """Whether the NLP functions of ``problems`` (one per library to build) may be compiled to C
+    under jit ``mode``, decided before they are built (``sur`` then lifts their numbers into
+    parameters): ``on`` with a C compiler; ``auto`` with a compiler, unless $MIOCP_BENCH_JIT is off
+    or they are clearly too big (:data:`ESTIMATE_MARGIN` times their estimate above
+    :data:`AUTO_MAX_INSTRUCTIONS`). Auto's own check comes once they are built (:func:`auto_declines`)."""
+    if mode == "off" or c_compiler() is None:
+        return False
+    if mode == "on":
+        return True
+    if _told_off():
+        return False
+    size = sum(instructions_estimate(pr, integrator, substeps) for pr in problems)
+    return ESTIMATE_MARGIN * size <= AUTO_MAX_INSTRUCTIONS
+
+
 def auto_declines(solvers: list[ca.Function]) -> str:
     """Why ``jit=auto`` keeps these solvers interpreted ("" if it compiles them)."""
-    if os.environ.get(ENV, "").strip().lower() in ("0", "false", "no", "off"):
+    if _told_off():
         return f"${ENV}={os.environ[ENV]}"
     if c_compiler() is None:
         return "no C compiler"
@@ -155,6 +220,18 @@ def _build(source: _Source, compiler: str) -> str:
         return str(exc)
 
 
+def _build_entry(source: _Source, compiler: str) -> tuple[str, bool]:
+    """Build one missing library under the lock of its cache entry, unless another process built
+    it while this one waited: (why it failed or "", whether this process compiled it)."""
+    try:
+        with entry_lock(source.target, LOCK_WAIT_S):
+            if source.target.exists():
+                return "", False
+            return _build(source, compiler), True
+    except OSError as exc:  # the cache folder cannot be written
+        return str(exc), False
+
+
 def compiled_libraries(solvers: list[ca.Function], stems: list[str]) -> list[Path | None]:
     """The cached shared library of each solver's NLP functions, the missing ones built now, in
     parallel; None (with a JitWarning) where one cannot be built. Solvers with the same code
@@ -179,11 +256,16 @@ def compiled_libraries(solvers: list[ca.Function], stems: list[str]) -> list[Pat
                 f"{Path(compiler).name} on {workers} core{'s' if workers > 1 else ''}); once: cached in {cache_dir()}"
             )
             start = time.perf_counter()
+            waited = 0
             with ThreadPoolExecutor(workers) as pool:
-                for target, why in zip(missing, pool.map(lambda s: _build(s, compiler), missing.values())):
+                for target, (why, built) in zip(
+                    missing, pool.map(lambda s: _build_entry(s, compiler), missing.values())
+                ):
+                    waited += not why and not built
                     if why:
                         failures[target] = why
-            notify(f"compiled to C in {time.perf_counter() - start:.0f} s")
+            by_other = f" ({waited} of them built by another process meanwhile)" if waited else ""
+            notify(f"compiled to C in {time.perf_counter() - start:.0f} s{by_other}")
         for why in dict.fromkeys(failures.values()):
             warnings.warn(
                 f"jit: compiling the NLP functions failed ({why}); they stay interpreted", JitWarning, stacklevel=3

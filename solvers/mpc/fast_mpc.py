@@ -40,7 +40,7 @@ import numpy as np
 
 from formulations.decompose import SubProblem, decomposition_or_reason
 from formulations.problem import Problem, ProblemError
-from formulations.shapes import share_shapes
+from formulations.shapes import lift_numbers, share_shapes
 
 from ..base import SolverError
 from ..options import DiscretisationOptions, IpoptOptions, TimeLimitOptions
@@ -447,23 +447,20 @@ class MpcNlp:
         part_factory: Callable[[Problem, NlpSettings], Any] | None = None,
         workers: int = 1,
         share: bool = True,
+        lift: bool | None = None,
     ):
         """``part_factory(problem, settings)`` builds the solver of one part (default
         :class:`WarmStartedNlp`; :class:`~solvers.mpc.rti.RtiNlp` for real-time iterations);
         ``workers`` > 1 solves the parts of a decomposed problem in that many processes
         (:class:`~solvers.mpc.parallel.PartPool`, forked once the parts are warmed up); ``share``
-        lets agents of one shape use one agent's solvers (:class:`SharedShapeNlp`; default parts only)."""
+        lets agents of one shape use one agent's solvers (:class:`SharedShapeNlp`; default parts only).
+        ``lift``: the numbers of the expressions become NLP parameters (:func:`formulations.shapes.lift_numbers`),
+        so that problems that differ only in numbers share one compiled library; None: when the
+        NLP functions may be compiled to C (:func:`~solvers.transcription.jit.may_compile`)."""
         self.problem = problem
         self.settings = settings
         make = part_factory or WarmStartedNlp
-        self.subproblems: list[SubProblem] | None = None
-        self.centralized_reason = "decomposition off"
-        if decompose:
-            subs, reason = decomposition_or_reason(problem)
-            if subs is not None and len(subs) > 1:
-                self.subproblems = share_shapes(subs)
-            self.centralized_reason = reason or ("" if subs is not None and len(subs) > 1 else "a single agent")
-        problems = [s.problem for s in self.subproblems] if self.subproblems else [problem]
+        problems = self._split(problem, settings, decompose, lift)
         self.parts = [make(problems[0], settings)]
         first = part_settings(self.parts[0])
         measured = {
@@ -491,6 +488,30 @@ class MpcNlp:
             part.warm_up()
         self.pool = PartPool(self.parts, self.subproblems, workers) if self.subproblems and workers > 1 else None
         """The worker processes of the parts (None: solved one after the other here)."""
+
+    def _split(self, problem: Problem, settings: NlpSettings, decompose: bool, lift: bool | None) -> list[Problem]:
+        """The problem of each part: one per agent (``subproblems``, of shapes) when it decomposes,
+        else the problem; with the numbers of their expressions lifted into parameters when
+        ``lift`` says so (None: when their NLP functions may be compiled to C)."""
+        self.subproblems: list[SubProblem] | None = None
+        self.centralized_reason = "decomposition off"
+        subs: list[SubProblem] | None = None
+        if decompose:
+            subs, reason = decomposition_or_reason(problem)
+            if subs is not None and len(subs) > 1:
+                self.subproblems = share_shapes(subs)
+            self.centralized_reason = reason or ("" if self.subproblems else "a single agent")
+        if lift is None:  # one problem per library that would be built
+            libraries = list({s.shape: s.problem for s in self.subproblems}.values()) if self.subproblems else [problem]
+            lift = jit_c.may_compile(settings.jit, libraries, settings.integrator, settings.substeps)
+        self.constants = np.zeros(0)
+        """The numbers lifted out of the centralized problem's expressions, appended to p at every solve."""
+        if self.subproblems and subs is not None:
+            if lift:
+                self.subproblems = share_shapes(subs, lift_all=True)
+            return [s.problem for s in self.subproblems]
+        lifted, self.constants = lift_numbers(problem) if lift else (problem, self.constants)
+        return [lifted]
 
     def _compile_to_c(self, mode: str) -> str:
         """Load every part's solvers from compiled C (``jit`` on, or auto and small enough); the
@@ -545,7 +566,7 @@ class MpcNlp:
         if not np.isfinite(t0_s):
             raise ProblemError(f"t0_s: must be finite, got {t0_s!r}")
         if not self.subproblems:
-            res = self.parts[0].solve(x0, t0_s, p)
+            res = self.parts[0].solve(x0, t0_s, np.concatenate([p, self.constants]) if self.constants.size else p)
             return MpcResult(
                 res.status, res.return_status, res.x, res.w, res.u, res.objective, res.iterations, [res], res.end_time_s
             )

@@ -17,6 +17,7 @@ import pytest
 import formulations
 import solvers
 from benchmark.simulate import closed_loop
+from solvers.base import NOTICE_ENV
 from solvers.transcription import cache_lock, jit
 from tests_helpers import toy_problem
 
@@ -147,8 +148,8 @@ def _compile_tiny(barrier, results) -> None:
 
 def test_two_processes_asking_for_one_missing_library_build_it_once(tmp_path, monkeypatch):
     """Two spawned processes ask for the same missing library at once; the C compiler ($CC, a
-    script that logs each call, waits a second and runs the real compiler) is run once, and both
-    get the library."""
+    script that logs each call, waits a second and runs the real compiler) is run once, both get
+    the library, and only one says it compiled it (the other loaded what the first built)."""
     gcc = jit.c_compiler()
     assert gcc is not None, "these tests need a C compiler (gcc or $CC)"
     calls = tmp_path / "calls.log"
@@ -157,6 +158,8 @@ def test_two_processes_asking_for_one_missing_library_build_it_once(tmp_path, mo
     wrapper.chmod(wrapper.stat().st_mode | stat.S_IXUSR)
     monkeypatch.setenv("CC", str(wrapper))
     monkeypatch.setenv("MIOCP_BENCH_CACHE", str(tmp_path / "cache"))
+    notices = tmp_path / "notices.txt"
+    monkeypatch.setenv(NOTICE_ENV, str(notices))
     context = multiprocessing.get_context("spawn")
     barrier, results = context.Barrier(2), context.Queue()
     workers = [context.Process(target=_compile_tiny, args=(barrier, results)) for _ in range(2)]
@@ -168,3 +171,5 @@ def test_two_processes_asking_for_one_missing_library_build_it_once(tmp_path, mo
         assert worker.exitcode == 0
     assert libraries[0] == libraries[1] and Path(libraries[0][0]).is_file()
     assert len(calls.read_text().split()) == 1
+    said = notices.read_text().splitlines()
+    assert sum(line.startswith("compiled to C in") for line in said) == 1, said

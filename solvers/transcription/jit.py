@@ -264,8 +264,12 @@ def compiled_libraries(solvers: list[ca.Function], stems: list[str]) -> list[Pat
                     waited += not why and not built
                     if why:
                         failures[target] = why
-            by_other = f" ({waited} of them built by another process meanwhile)" if waited else ""
-            notify(f"compiled to C in {time.perf_counter() - start:.0f} s{by_other}")
+            elapsed_s = time.perf_counter() - start
+            if waited == len(missing):
+                notify(f"another process compiled the same code meanwhile: loaded its library after {elapsed_s:.0f} s")
+            else:
+                by_other = f" ({waited} of them by another process meanwhile)" if waited else ""
+                notify(f"compiled to C in {elapsed_s:.0f} s{by_other}")
         for why in dict.fromkeys(failures.values()):
             warnings.warn(
                 f"jit: compiling the NLP functions failed ({why}); they stay interpreted", JitWarning, stacklevel=3

@@ -247,3 +247,18 @@ def test_agents_that_share_a_solver_get_the_fallback_too():
         res = agent.solve(problem.x0, 0.0, problem.p_default)
         assert (res.status, res.solver) == expect
         assert agent._last is res and base._last is None  # the agent's own warm start
+
+
+def test_the_warm_up_pays_the_race_a_closed_loop_pays():
+    """On a random switched problem whose fatrop warm solves stop at the race limit, the warm-up's
+    warm samples are made as a closed loop makes them (the cold race included): fatrop's then cost
+    thousands of iterations, and Ipopt is chosen. Measured only on the warm solves, fatrop looked
+    as cheap as Ipopt there and was chosen, and its closed loop was 15 times slower."""
+    from formulations.random_switched import random_switched
+
+    compiled = solvers.create("sur", jit="off").compile(random_switched(seed=21))
+    assert compiled.nlp_solver == "ipopt", compiled.nlp_choice
+    fatrop = re.search(r"fatrop cold [^(]*\(([\d+]+) iterations\)", compiled.nlp_choice)
+    assert fatrop is not None, compiled.nlp_choice
+    warm = [int(i) for i in fatrop.group(1).split("+")[1:]]
+    assert max(warm) > 15 + 1  # a warm solve stopped at cold_race_iter = 15, then raced

@@ -67,6 +67,7 @@ class WarmStartedNlp:
         self._library, self._made, self._by_start, self._last = None, {}, {}, None
         self.cold_sample = True
         """Whether the last :meth:`solve` was a cold one (the first after reset, or no warm start)."""
+        self.fallback = None  # set once the solver is chosen (the warm-ups measure each solver alone)
         if settings.cold_start == "rollout" or settings.warm_start in ("auto", "simulate"):
             self.nlp.build_rollout()  # here, not in the first sample
         if settings.solver == "auto":
@@ -266,8 +267,17 @@ class WarmStartedNlp:
         return self._solve_cold(x0, t0_s, p)
 
     def solve_warm(self, x0: np.ndarray, t0_s: float, p: np.ndarray, last: NlpResult) -> NlpResult:
-        """One solve warm-started from ``last`` (shifted as the settings say), with the warm solver."""
-        return self._solve_warm(x0, t0_s, p, last)
+        """One sample warm-started from ``last`` as :meth:`solve` makes it (no warm start kept): the
+        warm solve, the cold race where it stops at ``cold_race_iter``, and the fallback (once one
+        is set) where the sample still fails; so that ``nlp=auto``'s warm-up measures what a closed
+        loop pays for a solver whose warm solves stop at the race limit."""
+        guess = self._warm_guess(x0, t0_s, p, last, self.settings.warm_start in ("simulate", "shift"))
+        res = self._solve_warm(x0, t0_s, p, last, guess=guess)
+        if self.settings.cold_race_iter > 0 and res.status != "ok":
+            res = self._race(x0, t0_s, p, res)
+        if res.status != "ok" and self.fallback is not None:
+            res = self._fall_back(x0, t0_s, p, guess, res)
+        return res
 
     def _solve_cold(
         self, x0: np.ndarray, t0_s: float, p: np.ndarray, solver=None, guess: np.ndarray | None = None

@@ -21,7 +21,8 @@ So the choice is measured, on the solves a closed loop does: a cold solve at x0,
 with the first interval's rounded modes (a closed loop's disturbance), each made as a closed loop
 makes it (the warm solve, then the cold race where it stops at ``cold_race_iter``: on problems
 with vanishing constraints fatrop's warm solves often stop there and its races take thousands of
-iterations, which the warm solves alone do not show) and timed as the best of ``WARMUP_REPEATS``. Both solvers run it with the solvers they would use (nothing is built twice:
+iterations, which the warm solves alone do not show) and timed as the best of ``WARMUP_REPEATS``.
+Both solvers run it with the solvers they would use (nothing is built twice:
 the loser's two solvers are the only extra cost of compiling, and its cold one is the fallback
 below), Ipopt only when fatrop's warm-up leaves it something to win (:func:`clearly_fatrop`).
 An agent-separable problem is measured on its first agent, and the choice used for every agent.

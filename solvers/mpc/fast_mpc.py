@@ -227,22 +227,29 @@ class WarmStartedNlp:
         return res
 
     def _fall_back(self, x0: np.ndarray, t0_s: float, p: np.ndarray, guess: np.ndarray, failed: NlpResult) -> NlpResult:
-        """The other NLP solver from ``guess`` against the sample's ``failed`` result: the better kept,
-        with the iterations of both."""
+        """The other NLP solver from ``guess`` against the sample's ``failed`` result, with the
+        iterations of both: the other's result where it converged (or the failed one had no finite
+        iterate), else the chosen solver's own verdict (an ``infeasible`` is not traded for the
+        other's ``limit``)."""
         self.nlp.solver = self.fallback
         other = self.nlp.solve(x0, t0_s, p, guess=guess)
         spent = failed.iterations + other.iterations
-        best = other if better(other, failed) else failed
+        rescued = other.status == "ok" or not np.isfinite(failed.primal).all()
+        best = other if rescued and better(other, failed) else failed
         best.iterations = spent
         return best
 
     def _race(self, x0: np.ndarray, t0_s: float, p: np.ndarray, stopped: NlpResult) -> NlpResult:
         """The cold solve against a warm solve stopped at its limit. The cold optimum is kept when
         it converged with an objective no higher than the stopped iterate's (the usual case when
-        an obstacle appears); otherwise the stopped solve is finished from where it stopped, and
-        the better of the two kept (:func:`better`)."""
+        an obstacle appears); a cold start that detects infeasibility is the sample's verdict (the
+        stopped one only reached the race limit); otherwise the stopped solve is finished from where
+        it stopped, and the better of the two kept (:func:`better`)."""
         cold = self._solve_cold(x0, t0_s, p, self.race)
         spent = stopped.iterations + cold.iterations
+        if cold.status == "infeasible" and stopped.status == "limit":  # a verdict against a race limit
+            cold.iterations = spent
+            return cold
         if not (cold.status == "ok" and cold.objective <= stopped.objective) and stopped.status == "limit":
             finished = self._solve_warm(x0, t0_s, p, stopped, self.finish, shift=False)
             spent += finished.iterations

@@ -36,7 +36,7 @@ from __future__ import annotations
 
 import warnings
 from collections.abc import Callable
-from dataclasses import dataclass, field, replace
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -50,6 +50,7 @@ from ..transcription import jit as jit_c
 from ..transcription.nlp import NlpResult, RelaxedNlp
 from .nlp_choice import Trial, choose_warm_start, clearly_fatrop, decide, run_trial
 from .parallel import PartPool, solve_parts
+from .result import MpcResult
 from .settings import SEVERITY, NlpSettings, better, solver_options
 
 
@@ -403,27 +404,6 @@ NOT_STAGE_WISE = "a constraint couples two stages, e.g. a last-node constraint o
 def part_settings(part) -> NlpSettings:
     """The settings a part solves with (``nlp=auto`` resolved); an RTI part's converged solver's."""
     return getattr(part, "converged", part).settings
-
-
-@dataclass
-class MpcResult:
-    """One sample's relaxed solution of the whole problem, assembled from its parts (agents)."""
-
-    status: str
-    return_status: str
-    x: np.ndarray  # (N+1, nx)
-    w: np.ndarray  # (N, nw) relaxed modes
-    u: np.ndarray  # (N, nu)
-    objective: float
-    iterations: int
-    parts: list[NlpResult] = field(default_factory=list)
-    end_time_s: float = float("nan")  # the horizon length T (free-end-time problems: one part), else NaN
-
-    @property
-    def solver(self) -> str:
-        """The NLP solvers that produced the parts' results, in agent order, each once, joined by
-        ``+`` (``fatrop``; ``fatrop+ipopt`` when the fallback solved some agents)."""
-        return "+".join(dict.fromkeys(part.solver for part in self.parts if part.solver))
 
 
 class MpcNlp:

@@ -237,7 +237,8 @@ def test_a_sample_fatrop_fails_is_solved_by_the_ipopt_fallback_built_at_compile_
 
 
 def test_agents_that_share_a_solver_get_the_fallback_too():
-    from solvers.mpc.fast_mpc import SharedShapeNlp, WarmStartedNlp
+    from solvers.mpc.fast_mpc import WarmStartedNlp
+    from solvers.mpc.shared_shape import SharedShapeNlp
     from solvers.mpc.settings import NlpSettings
 
     problem = cart()

@@ -70,6 +70,9 @@ class SurOptions(RelaxedNlpOptions):
       compiler, cached on disk; auto compiles when they are small enough (:mod:`solvers.transcription.jit`);
     - nlp_fallback: a sample whose solve fails (status not ok, after the cold race) is solved once
       more by the other NLP solver (fatrop <-> Ipopt), the better kept; the step's ``nlp`` says which;
+    - fatrop_budget_iter: with the fallback, fatrop's solves of a sample stop after this many
+      iterations and the sample goes to Ipopt; only where Ipopt fails too does fatrop go on to
+      max_iter (0: no budget);
     - rti: one SQP step per sample (real-time iteration, QP by ``qpsol``) instead of a converged solve;
     - workers: processes that solve the agents' NLPs of a sample at the same time (``auto``: the
       available cores, when the problem decomposes into at least :data:`AUTO_WORKERS_MIN_AGENTS`
@@ -89,6 +92,7 @@ class SurOptions(RelaxedNlpOptions):
     cold_start: str = "rollout"  # rollout (dynamics simulated from x0) or hold (x at x0)
     jit: bool | str = "auto"  # NLP functions compiled to C: auto (when small enough), on or off
     nlp_fallback: bool = True  # a sample the NLP solver fails is solved once more by the other one
+    fatrop_budget_iter: int = 100  # with a fallback, fatrop's solves of a sample stop here for Ipopt (0: never)
     rti: bool = False  # one SQP step per sample instead of a converged solve
     qpsol: str = "osqp"  # QP solver of the RTI step: osqp, qpoases, qrqp or proxqp
     workers: int | str = "auto"  # processes for the agents' NLPs of a sample: auto (cores, for fleets) or a number
@@ -119,6 +123,7 @@ class SurOptions(RelaxedNlpOptions):
             time_limit_s=self.time_limit_s,
             jit=self.jit,
             nlp_fallback=self.nlp_fallback,
+            fatrop_budget_iter=self.fatrop_budget_iter,
             integrator=self.integrator,
             substeps=self.substeps,
         )
@@ -137,6 +142,7 @@ PRESETS: dict[str, dict[str, Any]] = {
         "jit": "off",
         "rti": False,
         "nlp_fallback": False,
+        "fatrop_budget_iter": 0,
     },
 }
 """What each preset sets (``fast`` is the defaults of :class:`SurOptions`)."""
@@ -194,7 +200,7 @@ class SurCompiled(Compiled):
     @property
     def nlps(self) -> list[RelaxedNlp]:
         """The relaxed NLP of each part (one per agent when decomposed; agents of one shape share
-        their first agent's, with its problem: :class:`~solvers.mpc.fast_mpc.SharedShapeNlp`)."""
+        their first agent's, with its problem: :class:`~solvers.mpc.shared_shape.SharedShapeNlp`)."""
         return [part.nlp for part in self.mpc.parts]
 
     def reset(self) -> None:

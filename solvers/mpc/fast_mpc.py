@@ -52,6 +52,7 @@ from .nlp_choice import Trial, choose_warm_start, clearly_fatrop, decide, run_tr
 from .parallel import PartPool, solve_parts
 from .result import MpcResult
 from .settings import SEVERITY, NlpSettings, better, solver_options
+from .shared_shape import SharedShapeNlp
 
 
 class WarmStartedNlp:
@@ -66,6 +67,7 @@ class WarmStartedNlp:
         self.warm_choice = ""
         """Which warm start ``warm_start=auto`` chose, and why (empty unless auto)."""
         self._library, self._made, self._by_start, self._last = None, {}, {}, None
+        self._budgeted: tuple[NlpSettings | None, NlpSettings | None] = (None, None)
         self.cold_sample = True
         """Whether the last :meth:`solve` was a cold one (the first after reset, or no warm start)."""
         self.fallback = None  # set once the solver is chosen (the warm-ups measure each solver alone)
@@ -134,16 +136,18 @@ class WarmStartedNlp:
         self._library = library
         self.use_settings(self.settings)
 
-    def _solver(self, start: str):
-        """The nlpsol of one kind of solve (:data:`STARTS`), made on first use; kinds with the same
-        options share one. Looked up per start, so a solve pays no options comparison."""
-        key = (self._library, self.settings, start)
+    def _solver(self, start: str, settings: NlpSettings | None = None):
+        """The nlpsol of one kind of solve (:data:`STARTS`) with ``settings`` (default: the current
+        ones), made on first use; kinds with the same options share one. Looked up per start, so a
+        solve pays no options comparison."""
+        settings = settings or self.settings
+        key = (self._library, settings, start)
         solver = self._by_start.get(key)
         if solver is None:
-            options = solver_options(self.settings, start)
+            options = solver_options(settings, start)
             made = (str(self._library), repr(options))
             if made not in self._made:
-                self._made[made] = self.nlp.create_solver(self.settings.solver, options, self._library)
+                self._made[made] = self.nlp.create_solver(settings.solver, options, self._library)
             solver = self._by_start[key] = self._made[made]
         return solver
 
@@ -186,10 +190,17 @@ class WarmStartedNlp:
         solvers' one-time costs (first-call allocations) are paid at compile time, not by a sample."""
         pr = self.nlp.problem
         first = self._solve_cold(pr.x0, 0.0, pr.p_default)
-        for solver in {id(s): s for s in (self.warm, self.finish) if s is not self.cold}.values():
-            self._solve_warm(pr.x0, 0.0, pr.p_default, first, solver)
-        if self.race is not self.cold:
-            self._solve_cold(pr.x0, 0.0, pr.p_default, self.race)
+        warmed = {id(self.cold)}
+        for settings in filter(None, (self.settings, self._budget())):
+            for start in ("cold", "race", "warm", "finish"):
+                solver = self._solver(start, settings)
+                if id(solver) in warmed:
+                    continue
+                warmed.add(id(solver))
+                if start in ("cold", "race"):
+                    self._solve_cold(pr.x0, 0.0, pr.p_default, solver)
+                else:
+                    self._solve_warm(pr.x0, 0.0, pr.p_default, first, solver)
         self.reset()
 
     def reset(self) -> None:
@@ -209,50 +220,87 @@ class WarmStartedNlp:
         start (:meth:`_race`). A sample still not ``ok`` is solved once more by the other NLP
         solver (:attr:`fallback`) from the guess its first solve started from (the cold guess on a
         cold sample), and the better of the two kept (:func:`better`); the iterations of every
-        solve count, and the result's ``solver`` says which one produced it.
+        solve count, and the result's ``solver`` says which one produced it. With a fallback,
+        fatrop's solves of the sample stop at ``fatrop_budget_iter`` iterations (its failures are
+        thousands of tiny steps); only where the fallback fails too does fatrop run on to
+        ``max_iter`` (:meth:`_fall_back`).
         """
-        last, settings = self._last, self.settings
-        self.cold_sample = last is None or settings.warm_start == "none"
-        if self.cold_sample:
-            guess = self.cold_guess(x0, t0_s, p)
-            res = self._solve_cold(x0, t0_s, p, guess=guess)
-        else:
-            guess = self._warm_guess(x0, t0_s, p, last, settings.warm_start in ("simulate", "shift"))
-            res = self._solve_warm(x0, t0_s, p, last, guess=guess)
-            if settings.cold_race_iter > 0 and res.status != "ok":
-                res = self._race(x0, t0_s, p, res)
+        last = self._last
+        self.cold_sample = last is None or self.settings.warm_start == "none"
+        budget = self._budget()
+        res, guess = self._sample(x0, t0_s, p, None if self.cold_sample else last, budget or self.settings)
         if res.status != "ok" and self.fallback is not None:
-            res = self._fall_back(x0, t0_s, p, guess, res)
+            res = self._fall_back(x0, t0_s, p, guess, res, None if self.cold_sample else last, budget is not None)
         if np.isfinite(res.primal).all() and np.isfinite(res.lam_g).all():
             self._last = res
         return res
 
-    def _fall_back(self, x0: np.ndarray, t0_s: float, p: np.ndarray, guess: np.ndarray, failed: NlpResult) -> NlpResult:
+    def _budget(self) -> NlpSettings | None:
+        """The settings of a sample with fatrop's iteration budget (``fatrop_budget_iter`` as its
+        ``max_iter``), or None where there is none: another solver, no fallback, no budget."""
+        settings = self.settings
+        if self._budgeted[0] is not settings:
+            cut = settings.solver == "fatrop" and self.fallback is not None
+            cut = cut and 0 < settings.fatrop_budget_iter < settings.max_iter
+            self._budgeted = (settings, replace(settings, max_iter=settings.fatrop_budget_iter) if cut else None)
+        return self._budgeted[1]
+
+    def _sample(
+        self, x0: np.ndarray, t0_s: float, p: np.ndarray, last: NlpResult | None, settings: NlpSettings
+    ) -> tuple[NlpResult, np.ndarray]:
+        """One sample with the solvers of ``settings``, and the guess it started from: from the cold
+        guess when ``last`` is None, else warm-started from ``last`` and raced (:meth:`_race`)."""
+        if last is None:
+            guess = self.cold_guess(x0, t0_s, p)
+            return self._solve_cold(x0, t0_s, p, self._solver("cold", settings), guess=guess), guess
+        guess = self._warm_guess(x0, t0_s, p, last, settings.warm_start in ("simulate", "shift"))
+        res = self._solve_warm(x0, t0_s, p, last, self._solver("warm", settings), guess=guess)
+        if settings.cold_race_iter > 0 and res.status != "ok":
+            res = self._race(x0, t0_s, p, res, settings)
+        return res, guess
+
+    def _fall_back(
+        self,
+        x0: np.ndarray,
+        t0_s: float,
+        p: np.ndarray,
+        guess: np.ndarray,
+        failed: NlpResult,
+        last: NlpResult | None,
+        cut: bool = False,
+    ) -> NlpResult:
         """The other NLP solver from ``guess`` against the sample's ``failed`` result, with the
-        iterations of both: the other's result where it converged (or the failed one had no finite
+        iterations of all: the other's result where it converged (or the failed one had no finite
         iterate), else the chosen solver's own verdict (an ``infeasible`` is not traded for the
-        other's ``limit``)."""
+        other's ``limit``). ``cut``: ``failed`` was made within fatrop's budget; where the other
+        does not converge either, the sample is made again without it (as if there were none)."""
         self.nlp.solver = self.fallback
         other = self.nlp.solve(x0, t0_s, p, guess=guess)
         spent = failed.iterations + other.iterations
+        if cut and other.status != "ok":
+            failed = self._sample(x0, t0_s, p, last, self.settings)[0]
+            spent += failed.iterations
         rescued = other.status == "ok" or not np.isfinite(failed.primal).all()
         best = other if rescued and better(other, failed) else failed
         best.iterations = spent
         return best
 
-    def _race(self, x0: np.ndarray, t0_s: float, p: np.ndarray, stopped: NlpResult) -> NlpResult:
-        """The cold solve against a warm solve stopped at its limit. The cold optimum is kept when
+    def _race(
+        self, x0: np.ndarray, t0_s: float, p: np.ndarray, stopped: NlpResult, settings: NlpSettings | None = None
+    ) -> NlpResult:
+        """The cold solve against a warm solve stopped at its limit (with the solvers of
+        ``settings``, default the current ones). The cold optimum is kept when
         it converged with an objective no higher than the stopped iterate's (the usual case when
         an obstacle appears); a cold start that detects infeasibility is the sample's verdict (the
         stopped one only reached the race limit); otherwise the stopped solve is finished from where
         it stopped, and the better of the two kept (:func:`better`)."""
-        cold = self._solve_cold(x0, t0_s, p, self.race)
+        cold = self._solve_cold(x0, t0_s, p, self._solver("race", settings))
         spent = stopped.iterations + cold.iterations
         if cold.status == "infeasible" and stopped.status == "limit":  # a verdict against a race limit
             cold.iterations = spent
             return cold
         if not (cold.status == "ok" and cold.objective <= stopped.objective) and stopped.status == "limit":
-            finished = self._solve_warm(x0, t0_s, p, stopped, self.finish, shift=False)
+            finished = self._solve_warm(x0, t0_s, p, stopped, self._solver("finish", settings), shift=False)
             spent += finished.iterations
             cold = cold if better(cold, finished) else finished
         best = cold if better(cold, stopped) else stopped
@@ -279,12 +327,10 @@ class WarmStartedNlp:
         warm solve, the cold race where it stops at ``cold_race_iter``, and the fallback (once one
         is set) where the sample still fails; so that ``nlp=auto``'s warm-up measures what a closed
         loop pays for a solver whose warm solves stop at the race limit."""
-        guess = self._warm_guess(x0, t0_s, p, last, self.settings.warm_start in ("simulate", "shift"))
-        res = self._solve_warm(x0, t0_s, p, last, guess=guess)
-        if self.settings.cold_race_iter > 0 and res.status != "ok":
-            res = self._race(x0, t0_s, p, res)
+        budget = self._budget()
+        res, guess = self._sample(x0, t0_s, p, last, budget or self.settings)
         if res.status != "ok" and self.fallback is not None:
-            res = self._fall_back(x0, t0_s, p, guess, res)
+            res = self._fall_back(x0, t0_s, p, guess, res, last, budget is not None)
         return res
 
     def _solve_cold(
@@ -326,76 +372,6 @@ class WarmStartedNlp:
         if settings.pass_duals:
             lam_x, lam_g = nlp.shift_duals(last.lam_x, last.lam_g) if shift else (last.lam_x, last.lam_g)
         return nlp.solve(x0, t0_s, p, guess=guess, lam_x=lam_x, lam_g=lam_g)
-
-
-class _BaseUnlessSet:
-    """An attribute of a :class:`SharedShapeNlp` that reads its base's value until one is set on
-    the agent itself (the choices' texts: measured on the base, said otherwise for the others)."""
-
-    def __set_name__(self, owner: type, name: str) -> None:
-        self.name, self.own = name, f"_{name}"
-
-    def __get__(self, obj: Any, owner: type | None = None) -> Any:
-        if obj is None:
-            return self
-        return obj.__dict__.get(self.own, getattr(obj.base, self.name))
-
-    def __set__(self, obj: Any, value: str) -> None:
-        obj.__dict__[self.own] = value
-
-
-class SharedShapeNlp:
-    """An agent's NLP solved by the solvers of another agent of its shape (:mod:`formulations.shapes`):
-    their NLP functions are the same, so are their solvers; only the warm start is the agent's own.
-    Built in microseconds instead of a second per agent (a fleet of 100 robots compiles two NLPs)."""
-
-    def __init__(self, base: WarmStartedNlp, problem: Problem):
-        self.base, self.problem = base, problem
-        self._last: NlpResult | None = None
-
-    @property
-    def nlp(self) -> RelaxedNlp:
-        return self.base.nlp
-
-    @property
-    def settings(self) -> NlpSettings:
-        return self.base.settings
-
-    @property
-    def jit_compiled(self) -> bool:
-        return self.base.jit_compiled
-
-    choice = _BaseUnlessSet()
-    """Why the NLP solver is the one it is: the base's, unless said otherwise."""
-    warm_choice = _BaseUnlessSet()
-    """Why the warm start is the one it is: the base's, unless said otherwise."""
-
-    def solve(self, x0: np.ndarray, t0_s: float, p: np.ndarray) -> NlpResult:
-        """The base's solve from this agent's warm start (the base's own is put back afterwards)."""
-        base = self.base
-        own, base._last = base._last, self._last
-        try:
-            res = base.solve(x0, t0_s, p)
-            self._last = base._last
-        finally:
-            base._last = own
-        return res
-
-    def reset(self) -> None:
-        self._last = None
-
-    def solve_fixed(self, x0: np.ndarray, t0_s: float, p: np.ndarray, w: np.ndarray, relaxed: NlpResult) -> NlpResult:
-        """The base's :meth:`WarmStartedNlp.solve_fixed` (it keeps no state)."""
-        return self.base.solve_fixed(x0, t0_s, p, w, relaxed)
-
-    def warm_up(self) -> None:
-        """Nothing: the base's solvers were warmed up."""
-
-    def jit_sources(self) -> list[tuple[Any, str]]:
-        return []  # the base's libraries serve this agent
-
-    def use_libraries(self, libraries: list) -> None:
-        """Nothing: the base loads the libraries."""
 
 
 NOT_STAGE_WISE = "a constraint couples two stages, e.g. a last-node constraint on the controls"

@@ -38,6 +38,11 @@ class NlpSettings(DiscretisationOptions, IpoptOptions, TimeLimitOptions):
     warm solves may take ``max_iter``; see WarmStartedNlp.solve).
     ``nlp_fallback``: a sample not solved (status not ok) after the race is solved once more by
     the other NLP solver, the better of the two kept (see WarmStartedNlp.solve).
+    ``fatrop_budget_iter``: with a fallback, fatrop's solves of a sample stop after this many
+    iterations and the sample goes to Ipopt: fatrop has no restoration phase, and where it fails
+    it takes thousands of tiny steps (the library's singular arcs, random switched problems with
+    vanishing constraints); only where Ipopt fails too does fatrop run on to ``max_iter``
+    (0: no budget). The warm-up of ``nlp=auto`` measures fatrop without it.
     ``time_limit_s`` is Ipopt's wall-time limit per solve (fatrop has none).
     ``integrator``/``substeps``: None means the problem's own.
     """
@@ -50,6 +55,7 @@ class NlpSettings(DiscretisationOptions, IpoptOptions, TimeLimitOptions):
     cold_race_iter: int = 15
     jit: str = "off"
     nlp_fallback: bool = True
+    fatrop_budget_iter: int = 100
 
     def __post_init__(self) -> None:
         for name, allowed in (("solver", NLP_SOLVERS), ("warm_start", WARM_STARTS), ("cold_start", COLD_STARTS)):
@@ -62,6 +68,8 @@ class NlpSettings(DiscretisationOptions, IpoptOptions, TimeLimitOptions):
             raise ValueError(f"mu_init must be in [0, 1) (0: the solver's default), got {self.mu_init!r}")
         if self.cold_race_iter < 0:
             raise ValueError(f"cold_race_iter must be >= 0 (0: never), got {self.cold_race_iter!r}")
+        if self.fatrop_budget_iter < 0:
+            raise ValueError(f"fatrop_budget_iter must be >= 0 (0: no budget), got {self.fatrop_budget_iter!r}")
         if not 0 <= self.warm_tol < 1:
             raise ValueError(f"warm_tol must be in [0, 1) (0: tol), got {self.warm_tol!r}")
         object.__setattr__(self, "jit", jit_mode(self.jit))

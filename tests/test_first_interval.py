@@ -10,6 +10,8 @@ interval, the one a closed loop applies.
 
 from __future__ import annotations
 
+import itertools
+
 import casadi as ca
 import numpy as np
 import pytest
@@ -18,7 +20,7 @@ from hypothesis import strategies as st
 
 import solvers
 from benchmark.metrics import metrics
-from benchmark.simulate import closed_loop, open_loop, worst_status
+from benchmark.simulate import NoPlanError, closed_loop, open_loop, worst_status
 from formulations import ModeGroup, PathConstraint, Problem
 
 EXACT = ("bnb", "bonmin", "scip")
@@ -167,13 +169,43 @@ def relaxed_violation(problem: Problem, sol) -> float:
     return worst
 
 
+def a_plan_is_feasible(problem: Problem, margin: float = 1e-3) -> bool:
+    """Whether some mode sequence keeps every row with ``margin`` at every node 0..N (more nodes
+    than the transcription checks, so such a plan is feasible for it): the generated problems
+    have no controls, so each of the nw^N plans is one Euler simulation."""
+    x, t = problem.x, problem.t
+    rates = [ca.Function("f", [x, t], [f + problem.drift]) for f in problem.mode_dynamics]
+    rows = ca.Function("g", [x], [ca.vertcat(*(c.expr for c in problem.path_constraints))])
+    end = ca.Function("e", [x], [ca.vertcat(0, *(c.expr for c in problem.terminal_constraints))])
+    in_mode = [c.mode for c in problem.path_constraints]
+    names = [m for g in problem.mode_groups for m in g.modes]
+    for plan in itertools.product(range(problem.nw), repeat=problem.n_intervals):
+        xk, ok = np.asarray(problem.x0, float), True
+        for k, j in enumerate(plan):
+            g = np.asarray(rows(xk)).ravel()
+            ok &= all(gi >= margin for gi, m in zip(g, in_mode) if m is None or m == names[j])
+            ok &= k == 0 or bool(np.all((xk >= problem.x_lb + margin) & (xk <= problem.x_ub - margin)))
+            xk = xk + problem.dt_s * np.asarray(rates[j](xk, k * problem.dt_s)).ravel()
+        ok &= bool(np.all(np.asarray(rows(xk)).ravel() >= margin)) and bool(np.all(np.asarray(end(xk)) >= margin))
+        ok &= bool(np.all((xk >= problem.x_lb + margin) & (xk <= problem.x_ub - margin)))
+        if ok:
+            return True
+    return False
+
+
 @settings(max_examples=12, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(problem=small_problems())
 def test_exact_backends_keep_every_constraint_they_claim(problem):
+    """A plan an exact backend returns keeps every row; one that says infeasible is right: no mode
+    sequence keeps the rows with a margin (enumerated independently)."""
     for name in EXACT:
         if not available(name):
             continue
-        traj = open_loop(problem, solvers.create(name).compile(problem))
+        try:
+            traj = open_loop(problem, solvers.create(name).compile(problem))
+        except NoPlanError as exc:
+            assert exc.status == "infeasible" and not a_plan_is_feasible(problem), (name, str(exc))
+            continue
         row = metrics(problem, traj)
         if worst_status(traj.step_status) == "ok":
             assert row["max_violation"] <= 1e-6, (name, row["worst_constraint"], row["max_violation"])

@@ -98,10 +98,14 @@ def test_a_cold_solve_over_the_budget_is_timed_once_and_a_limit_is_a_failure():
         def use_settings(self, settings):
             self.settings = settings
 
-        def solve_cold(self, x0, t0_s, p):
+        def solve_sample(self, x0, t0_s, p):
             self.calls += 1
             return SimpleNamespace(
-                iterations=self.iterations, status="limit", return_status="Maximum_Iterations_Exceeded", primal=x0
+                iterations=self.iterations,
+                status="limit",
+                return_status="Maximum_Iterations_Exceeded",
+                primal=x0,
+                solver="fatrop",
             )
 
     for iterations, calls in ((3001, 1), (40, WARMUP_REPEATS)):
@@ -136,14 +140,22 @@ def test_a_fatrop_warm_up_in_one_iteration_per_warm_solve_needs_no_ipopt_trial()
 
 
 def test_auto_takes_ipopt_where_fatrop_stalls_and_says_why_in_every_step():
+    """Without the fallback fatrop's warm-up fails at x0 (3001 iterations); with it (the default)
+    fatrop stops at its budget, Ipopt solves that sample, and the estimates choose Ipopt."""
     problem = cart()
-    compiled = solvers.create("sur").compile(problem)
-    assert compiled.nlp_solver == "ipopt"
+    alone = solvers.create("sur", nlp_fallback=False, jit=False).compile(problem)
     assert re.match(
         r"ipopt: fatrop did not converge at x0 \(Maximum_Iterations_Exceeded after 3001 iterations\); "
         r"Ipopt converged: cold [\d.]+ ms, warm [\d.]+ ms each \(18\+",
-        compiled.nlp_choice,
-    ), compiled.nlp_choice
+        alone.nlp_choice,
+    ), alone.nlp_choice
+    compiled = solvers.create("sur").compile(problem)
+    assert compiled.nlp_solver == "ipopt"
+    fatrop = re.search(
+        r"fatrop cold [\d.]+ ms, warm [\d.]+ ms each \((\d+)\+[\d+]+ iterations, (\d+) of them", compiled.nlp_choice
+    )
+    assert fatrop is not None, compiled.nlp_choice
+    assert 101 < int(fatrop.group(1)) < 101 + 100 and int(fatrop.group(2)) >= 1  # its 101, then Ipopt's
     traj = closed_loop(problem, compiled)
     frame = traj.to_frame(problem)
     assert set(frame["solver_nlp"].iloc[:-1]) == {"ipopt"}
@@ -163,9 +175,10 @@ def test_auto_keeps_fatrop_on_the_papers_robots_measured_once_for_every_agent():
 
 
 def test_auto_chooses_ipopt_where_a_tight_iteration_limit_fails_fatrop_and_both_fail_an_infeasible_problem():
-    compiled = solvers.get("sur")(max_iter=30, jit=False).compile(cart())
+    compiled = solvers.get("sur")(max_iter=30, jit=False, nlp_fallback=False).compile(cart())
     assert compiled.nlp_solver == "ipopt"
     assert compiled.nlp_choice.startswith("ipopt: fatrop did not converge at x0 (Maximum_Iterations_Exceeded")
+    assert solvers.get("sur")(max_iter=30, jit=False).compile(cart()).nlp_solver == "ipopt"  # by the estimates
     infeasible = solvers.get("sur")(jit=False).compile(toy_problem(hard_lower=2.0))
     assert infeasible.nlp_solver == "ipopt" and infeasible.nlp_choice.startswith("ipopt: both failed in the warm-up")
 
@@ -238,8 +251,8 @@ def test_a_sample_fatrop_fails_is_solved_by_the_ipopt_fallback_built_at_compile_
 
 def test_agents_that_share_a_solver_get_the_fallback_too():
     from solvers.mpc.fast_mpc import WarmStartedNlp
-    from solvers.mpc.shared_shape import SharedShapeNlp
     from solvers.mpc.settings import NlpSettings
+    from solvers.mpc.shared_shape import SharedShapeNlp
 
     problem = cart()
     for fallback, expect in ((True, ("ok", "ipopt")), (False, ("limit", "fatrop"))):
@@ -259,7 +272,7 @@ def test_the_warm_up_pays_the_race_a_closed_loop_pays():
 
     compiled = solvers.create("sur", jit="off").compile(random_switched(seed=21))
     assert compiled.nlp_solver == "ipopt", compiled.nlp_choice
-    fatrop = re.search(r"fatrop cold [^(]*\(([\d+]+) iterations\)", compiled.nlp_choice)
+    fatrop = re.search(r"fatrop cold [^(]*\(([\d+]+) iterations[,)]", compiled.nlp_choice)
     assert fatrop is not None, compiled.nlp_choice
     warm = [int(i) for i in fatrop.group(1).split("+")[1:]]
     assert max(warm) > 15 + 1  # a warm solve stopped at cold_race_iter = 15, then raced

@@ -67,10 +67,12 @@ class WarmStartedNlp:
         self.warm_choice = ""
         """Which warm start ``warm_start=auto`` chose, and why (empty unless auto)."""
         self._library, self._made, self._by_start, self._last = None, {}, {}, None
-        self._budgeted: tuple[NlpSettings | None, NlpSettings | None] = (None, None)
         self.cold_sample = True
         """Whether the last :meth:`solve` was a cold one (the first after reset, or no warm start)."""
-        self.fallback = None  # set once the solver is chosen (the warm-ups measure each solver alone)
+        self.fallback = None
+        """The other NLP solver's nlpsol for samples the chosen one fails (None: off, or fatrop where
+        the NLP is not stage-wise), set with the settings (:meth:`use_settings`); see :meth:`solve`."""
+        self._budgeted: NlpSettings | None = None
         if settings.cold_start == "rollout" or settings.warm_start in ("auto", "simulate"):
             self.nlp.build_rollout()  # here, not in the first sample
         if settings.solver == "auto":
@@ -89,9 +91,6 @@ class WarmStartedNlp:
         if auto_warm:  # on the chosen solver
             warm_start, self.warm_choice = choose_warm_start(self, settings)
             self.use_settings(replace(settings, warm_start=warm_start))
-        self.fallback = self._fallback_solver() if settings.nlp_fallback else None
-        """The other NLP solver's nlpsol for samples the chosen one fails (None: off, or fatrop where
-        the NLP is not stage-wise); see :meth:`solve`."""
 
     def _choose(self, settings: NlpSettings) -> tuple[str, str]:
         """``nlp=auto``: both solvers' measured warm-ups, then :func:`solvers.mpc.nlp_choice.decide`
@@ -123,10 +122,14 @@ class WarmStartedNlp:
         return self._made[made]
 
     def use_settings(self, settings: NlpSettings) -> None:
-        """Solve with ``settings`` from now on (its cold solver is made now, the others on first use)."""
+        """Solve with ``settings`` from now on (its cold solver and, with ``nlp_fallback``, the
+        other solver's are made now, the others on first use)."""
         self.settings = settings
         self.cold = self._solver("cold")
         self.nlp.solver = self.cold
+        self.fallback = self._fallback_solver() if settings.nlp_fallback else None
+        cut = settings.solver == "fatrop" and 0 < settings.fatrop_budget_iter < settings.max_iter
+        self._budgeted = replace(settings, max_iter=settings.fatrop_budget_iter) if cut else None
 
     def _create_solvers(self, library) -> None:
         """Use ``library`` (compiled C, or None: interpreted) for the solvers of :data:`STARTS`: the
@@ -227,23 +230,25 @@ class WarmStartedNlp:
         """
         last = self._last
         self.cold_sample = last is None or self.settings.warm_start == "none"
-        budget = self._budget()
-        res, guess = self._sample(x0, t0_s, p, None if self.cold_sample else last, budget or self.settings)
-        if res.status != "ok" and self.fallback is not None:
-            res = self._fall_back(x0, t0_s, p, guess, res, None if self.cold_sample else last, budget is not None)
+        res = self.solve_sample(x0, t0_s, p, None if self.cold_sample else last)
         if np.isfinite(res.primal).all() and np.isfinite(res.lam_g).all():
             self._last = res
+        return res
+
+    def solve_sample(self, x0: np.ndarray, t0_s: float, p: np.ndarray, last: NlpResult | None = None) -> NlpResult:
+        """One sample as :meth:`solve` makes it, keeping no warm start: cold from the cold guess
+        (``last`` None) or warm-started from ``last`` and raced, fatrop within its budget, then the
+        fallback where the sample still fails; ``nlp=auto``'s warm-up measures these samples."""
+        budget = self._budget()
+        res, guess = self._sample(x0, t0_s, p, last, budget or self.settings)
+        if res.status != "ok" and self.fallback is not None:
+            res = self._fall_back(x0, t0_s, p, guess, res, last, budget is not None)
         return res
 
     def _budget(self) -> NlpSettings | None:
         """The settings of a sample with fatrop's iteration budget (``fatrop_budget_iter`` as its
         ``max_iter``), or None where there is none: another solver, no fallback, no budget."""
-        settings = self.settings
-        if self._budgeted[0] is not settings:
-            cut = settings.solver == "fatrop" and self.fallback is not None
-            cut = cut and 0 < settings.fatrop_budget_iter < settings.max_iter
-            self._budgeted = (settings, replace(settings, max_iter=settings.fatrop_budget_iter) if cut else None)
-        return self._budgeted[1]
+        return self._budgeted if self.fallback is not None else None
 
     def _sample(
         self, x0: np.ndarray, t0_s: float, p: np.ndarray, last: NlpResult | None, settings: NlpSettings
@@ -321,17 +326,6 @@ class WarmStartedNlp:
     def solve_cold(self, x0: np.ndarray, t0_s: float, p: np.ndarray) -> NlpResult:
         """One cold-started solve with the cold solver (no warm start kept)."""
         return self._solve_cold(x0, t0_s, p)
-
-    def solve_warm(self, x0: np.ndarray, t0_s: float, p: np.ndarray, last: NlpResult) -> NlpResult:
-        """One sample warm-started from ``last`` as :meth:`solve` makes it (no warm start kept): the
-        warm solve, the cold race where it stops at ``cold_race_iter``, and the fallback (once one
-        is set) where the sample still fails; so that ``nlp=auto``'s warm-up measures what a closed
-        loop pays for a solver whose warm solves stop at the race limit."""
-        budget = self._budget()
-        res, guess = self._sample(x0, t0_s, p, last, budget or self.settings)
-        if res.status != "ok" and self.fallback is not None:
-            res = self._fall_back(x0, t0_s, p, guess, res, last, budget is not None)
-        return res
 
     def _solve_cold(
         self, x0: np.ndarray, t0_s: float, p: np.ndarray, solver=None, guess: np.ndarray | None = None

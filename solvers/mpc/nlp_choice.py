@@ -21,7 +21,9 @@ So the choice is measured, on the solves a closed loop does: a cold solve at x0,
 with the first interval's rounded modes (a closed loop's disturbance), each made as a closed loop
 makes it (the warm solve, then the cold race where it stops at ``cold_race_iter``: on problems
 with vanishing constraints fatrop's warm solves often stop there and its races take thousands of
-iterations, which the warm solves alone do not show) and timed as the best of ``WARMUP_REPEATS``.
+iterations, which the warm solves alone do not show; fatrop within its budget and the other
+solver as the fallback, ``fatrop_budget_iter`` and ``nlp_fallback``, as in the loop) and timed as
+the best of ``WARMUP_REPEATS``.
 Both solvers run it with the solvers they would use (nothing is built twice:
 the loser's two solvers are the only extra cost of compiling, and its cold one is the fallback
 below), Ipopt only when fatrop's warm-up leaves it something to win (:func:`clearly_fatrop`).
@@ -29,8 +31,9 @@ An agent-separable problem is measured on its first agent, and the choice used f
 The estimate of a closed-loop run is the cold solve plus the mean warm-started solve for each
 further sample of the problem's run.
 
-A warm-up *fails* when its cold solve at x0 does not converge (a status other than ok: the
-iteration limit, infeasible, ...) or gives a non-finite iterate, or a warm-started solve does;
+A warm-up *fails* when its cold solve at x0 does not converge, the fallback's included (a status
+other than ok: the iteration limit, infeasible, ...) or gives a non-finite iterate, or a
+warm-started solve does; a sample the fallback solved counts its time and both solvers' iterations;
 a cold solve that converges in more than ``AUTO_FATROP_BUDGET`` iterations is only *slow*: its
 warm-started solves are measured as any other's, and a slow fatrop always has Ipopt measured
 too. A solver that failed never wins over one that converged, however slowly: Ipopt is chosen
@@ -67,7 +70,7 @@ if TYPE_CHECKING:  # the part types import this module
 AUTO_FATROP_BUDGET = 100
 """A converged solve at x0 in more iterations than this is slow (not failed): fatrop's warm-up is then
 never clear enough to skip Ipopt's (:func:`clearly_fatrop`), and both are compared by their estimates."""
-WARMUP_SAMPLES = 5
+WARMUP_SAMPLES = 10
 """Warm-started solves after the cold one."""
 WARMUP_REPEATS = 2
 """Each warm-started solve of the warm-up is timed as the best of this many (same inputs, same result)."""
@@ -88,6 +91,9 @@ class Trial:
     failed: str = ""
     """Why the solver failed here ("" if it did not): not stage-wise, its cold solve at x0 not
     converged (a status other than ok), or a non-finite iterate."""
+    by_fallback: int = 0
+    """Solves of the warm-up that the other solver produced (``nlp_fallback``: the solver failed, or
+    fatrop went over its budget, and the other converged)."""
 
     @property
     def slow(self) -> bool:
@@ -109,7 +115,8 @@ class Trial:
         warm = self.times_ms[1:]
         its = "+".join(str(i) for i in self.iterations)
         mean = f", warm {np.mean(warm):.2f} ms each" if warm else ""
-        return f"cold {self.times_ms[0]:.1f} ms{mean} ({its} iterations)"
+        other = f", {self.by_fallback} of them by the fallback" if self.by_fallback else ""
+        return f"cold {self.times_ms[0]:.1f} ms{mean} ({its} iterations{other})"
 
     def outcome(self) -> str:
         """What its warm-up measured, in words: how it failed, or its times and iterations."""
@@ -142,7 +149,7 @@ def _warm_samples(part: WarmStartedNlp, cold: NlpResult, p: np.ndarray, repeats:
     dt_s, res = part.nlp.problem.dt_s, cold
     for k in range(1, WARMUP_SAMPLES + 1):
         x, last = _disturbed_state(part, res, (k - 1) * dt_s, p), res
-        res, ms = _timed(lambda x=x, k=k, last=last: part.solve_warm(x, k * dt_s, p, last), repeats)
+        res, ms = _timed(lambda x=x, k=k, last=last: part.solve_sample(x, k * dt_s, p, last), repeats)
         yield res, ms
 
 
@@ -176,7 +183,7 @@ def choose_warm_start(part: WarmStartedNlp, settings: NlpSettings) -> tuple[str,
         return "shift", "shift: the NLP's horizon is free (a variable), so simulate is the shift there"
     x0, p = pr.x0.copy(), pr.p_default
     part.use_settings(replace(settings, warm_start="shift"))
-    cold = part.solve_cold(x0, 0.0, p)
+    cold = part.solve_sample(x0, 0.0, p)
     if cold.status != "ok" or not np.isfinite(cold.primal).all():
         part.reset()
         return (
@@ -194,7 +201,8 @@ def choose_warm_start(part: WarmStartedNlp, settings: NlpSettings) -> tuple[str,
 
 
 def run_trial(part: WarmStartedNlp, settings: NlpSettings) -> Trial:
-    """The warm-up of one solver (``settings.solver``) on ``part``, with the solvers it would use: a
+    """The warm-up of one solver (``settings.solver``) on ``part``, with the solvers it would use
+    (its fallback and budget included: each solve is a sample as a closed loop makes it): a
     cold solve at x0 (timed once when it takes more than AUTO_FATROP_BUDGET iterations, else as
     the best of WARMUP_REPEATS), then (if it converged) the warm-started ones. A cold solve that does not
     converge, or any non-finite iterate, is a failure (:attr:`Trial.failed`); a converged one in
@@ -203,11 +211,12 @@ def run_trial(part: WarmStartedNlp, settings: NlpSettings) -> Trial:
     trial = Trial(settings.solver, samples=max(1, int(round((pr.t_final_s or pr.horizon_s) / pr.dt_s))))
     part.use_settings(settings)
     x, p = pr.x0.copy(), pr.p_default
-    cold, ms = _timed(lambda: part.solve_cold(x, 0.0, p))
+    cold, ms = _timed(lambda: part.solve_sample(x, 0.0, p))
     if cold.iterations <= AUTO_FATROP_BUDGET:  # a solve over the budget is long enough to time once
-        ms = min(ms, _timed(lambda: part.solve_cold(x, 0.0, p), WARMUP_REPEATS - 1)[1])
+        ms = min(ms, _timed(lambda: part.solve_sample(x, 0.0, p), WARMUP_REPEATS - 1)[1])
     trial.iterations.append(cold.iterations)
     trial.times_ms.append(ms)
+    trial.by_fallback += cold.solver not in ("", settings.solver)
     if not np.isfinite(cold.primal).all():
         trial.failed = f"gave a non-finite iterate at x0 ({cold.return_status}, {cold.iterations} iterations)"
         return trial
@@ -217,6 +226,7 @@ def run_trial(part: WarmStartedNlp, settings: NlpSettings) -> Trial:
     for res, ms in _warm_samples(part, cold, p, WARMUP_REPEATS):
         trial.iterations.append(res.iterations)
         trial.times_ms.append(ms)
+        trial.by_fallback += res.solver not in ("", settings.solver)
         if not np.isfinite(res.primal).all():
             trial.failed = (
                 f"gave a non-finite warm-started solve ({res.return_status}) after converging at x0 "

@@ -42,7 +42,7 @@ class NlpSettings(DiscretisationOptions, IpoptOptions, TimeLimitOptions):
     iterations and the sample goes to Ipopt: fatrop has no restoration phase, and where it fails
     it takes thousands of tiny steps (the library's singular arcs, random switched problems with
     vanishing constraints); only where Ipopt fails too does fatrop run on to ``max_iter``
-    (0: no budget). The warm-up of ``nlp=auto`` measures fatrop without it.
+    (0: no budget). The warm-up of ``nlp=auto`` measures fatrop with it, as the loop runs.
     ``time_limit_s`` is Ipopt's wall-time limit per solve (fatrop has none).
     ``integrator``/``substeps``: None means the problem's own.
     """

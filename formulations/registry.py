@@ -43,7 +43,7 @@ from typing import Any
 from .errors import MiocpBenchError
 from .limits import check_builder_options
 from .problem import Problem, ProblemError
-from .spec import SpecError, convert, option_text, parse_spec, spec_label
+from .spec import SpecError, convert, is_module_path, option_text, parse_spec, spec_label
 
 GROUP = "miocp_bench.problems"
 BUILTIN_SOURCE = "miocp-bench"
@@ -311,7 +311,10 @@ class PathBroken(MiocpBenchError, RuntimeError):
 
 def import_path(path: str):
     """The object named by ``module:attribute``, its module found in the working folder too
-    (:func:`import_user_module`); PathNotFound or PathBroken saying why not."""
+    (:func:`import_user_module`); PathNotFound or PathBroken saying why not. A path that is not
+    absolute (``..x:y``) is PathNotFound, before anything is imported."""
+    if not is_module_path(path):
+        raise PathNotFound("is not an absolute module:attribute path (dotted names, no leading '.': pkg.mod:build)")
     module, _, attr = path.partition(":")
     try:
         loaded = import_user_module(module)

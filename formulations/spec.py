@@ -6,6 +6,11 @@ builder's parameter annotation, a solver's Options field). A value may hold brac
 inside parentheses or brackets, e.g. ``starts_m=((0, 0), (1, 1))``: the split is at top-level
 commas only. :func:`spec_label` writes the canonical form (keys sorted), which names a
 configuration in tables and in the run's identity.
+
+Every source of options (a spec on the command line, a suite's TOML table, a stored plan) goes
+through the same checks here: option keys are identifiers (:func:`check_option_key`), values are
+finite numbers unless the option is annotated :class:`FloatOrInf` (:func:`convert`), and a name
+with a ``:`` is an absolute ``module:attribute`` path (:func:`is_module_path`).
 """
 
 from __future__ import annotations
@@ -22,10 +27,38 @@ from .errors import MiocpBenchError
 _SPEC = re.compile(r"^\s*(?P<name>[A-Za-z0-9_.:\-]+)\s*(\[(?P<opts>.*)\])?\s*$", re.DOTALL)
 MAX_SPEC_CHARS = 10_000
 """Longer specs are refused before they are parsed."""
+MAX_KEY_CHARS = 100
+"""Longest option key."""
+_KEY = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
+_MODULE_PATH = re.compile(r"[A-Za-z_][A-Za-z0-9_]*(\.[A-Za-z_][A-Za-z0-9_]*)*:[A-Za-z_][A-Za-z0-9_]*")
 
 
 class SpecError(MiocpBenchError, ValueError):
     """A malformed spec or option value; the message names it."""
+
+
+class FloatOrInf(float):
+    """The annotation of a number option that may be ``inf`` or ``-inf`` (no bound, no limit):
+    ``x_max: FloatOrInf = math.inf``. Options annotated ``float`` take finite numbers only; NaN is
+    refused for both."""
+
+
+def check_option_key(key: object, what: str) -> str:
+    """``key`` if it is an identifier (ASCII letters, digits and ``_``, not starting with a digit,
+    at most :data:`MAX_KEY_CHARS` characters): what a builder's parameter or an Options field is
+    called. A key holding ``=`` or ``,`` would read back as other options; a SpecError names it."""
+    if not isinstance(key, str) or len(key) > MAX_KEY_CHARS or not _KEY.fullmatch(key):
+        raise SpecError(
+            f"{what}: option key {str(key)[:80]!r} is not an identifier (letters, digits and _, "
+            "not starting with a digit)"
+        )
+    return key
+
+
+def is_module_path(path: str) -> bool:
+    """Whether ``path`` is an absolute ``module:attribute`` path (dotted identifiers, one ``:``,
+    one attribute): a relative ``..x:y`` is not, and cannot be imported."""
+    return bool(_MODULE_PATH.fullmatch(path))
 
 
 def split_top_level(text: str) -> list[str]:
@@ -64,11 +97,13 @@ def parse_spec(spec: str, kind: str = "spec") -> tuple[str, dict[str, str]]:
         raise SpecError(f"{kind} spec {spec!r}: {exc}") from None
     for item in filter(None, (s.strip() for s in items)):
         key, sep, value = item.partition("=")
-        if not sep or not key.strip():
+        key = key.strip()
+        if not sep or not key:
             raise SpecError(f"{kind} spec {spec!r}: option {item!r} is not key=value")
-        if key.strip() in options:
-            raise SpecError(f"{kind} spec {spec!r}: option {key.strip()!r} given twice")
-        options[key.strip()] = value.strip()
+        check_option_key(key, f"{kind} spec {spec!r}")
+        if key in options:
+            raise SpecError(f"{kind} spec {spec!r}: option {key!r} given twice")
+        options[key] = value.strip()
     return match["name"], options
 
 
@@ -92,7 +127,15 @@ def options_json(options: Mapping[str, Any]) -> str:
 
 
 # --------------------------------------------------------------------------- typed values
-_SCALARS = {"bool": bool, "int": int, "float": float, "str": str, "None": type(None), "NoneType": type(None)}
+_SCALARS = {
+    "bool": bool,
+    "int": int,
+    "float": float,
+    "FloatOrInf": FloatOrInf,
+    "str": str,
+    "None": type(None),
+    "NoneType": type(None),
+}
 _TRUE, _FALSE = ("1", "true", "yes", "on"), ("0", "false", "no", "off")
 
 
@@ -109,7 +152,7 @@ def _split_union(annotation: str) -> list[str]:
 
 
 def kinds(annotation: Any) -> tuple[type | Literal["literal"], ...]:
-    """The alternatives of an annotation: scalar types (bool, int, float, str, NoneType), and
+    """The alternatives of an annotation: scalar types (bool, int, float, FloatOrInf, str, NoneType), and
     ``"literal"`` for anything else (tuples, sequences, other classes), which a string spells as
     a Python literal. Unannotated parameters take strings."""
     if annotation is None or annotation is Any or annotation == "Any":
@@ -119,6 +162,7 @@ def kinds(annotation: Any) -> tuple[type | Literal["literal"], ...]:
     text = str(annotation).replace("typing.", "").replace("Optional[", "None | ").strip()
     out: list[type | Literal["literal"]] = []
     for part in _split_union(text.rstrip("]") if text.startswith("None | ") else text):
+        part = "FloatOrInf" if part.endswith(".FloatOrInf") else part  # spec.FloatOrInf
         found: type | Literal["literal"] = _SCALARS.get(part, "literal")
         if found not in out:
             out.append(found)
@@ -132,6 +176,29 @@ def _tuples(value: Any) -> Any:
     return value
 
 
+def non_finite(value: Any) -> float | None:
+    """A NaN or infinite number in ``value`` (a number, or lists / tuples of them at any depth), else None."""
+    stack = [value]
+    while stack:
+        item = stack.pop()
+        if isinstance(item, (list, tuple)):
+            stack.extend(item)
+        elif isinstance(item, float) and not math.isfinite(item):
+            return item
+    return None
+
+
+def check_finite(value: Any, what: str, allow_inf: bool = False) -> Any:
+    """``value`` if every number in it is finite (``allow_inf``: or infinite, never NaN); a
+    ValueError naming ``what`` otherwise."""
+    bad = non_finite(value)
+    if bad is None or (allow_inf and not math.isnan(bad)):
+        return value
+    shown = repr(bad) if isinstance(value, float) else f"{value!r:.80} holds {bad!r}, which"
+    refused = "NaN is refused" if allow_inf else "NaN and inf are refused"
+    raise ValueError(f"{what}: {shown} is not a finite number ({refused})")
+
+
 def _from_string(text: str, alternatives: tuple[type | Literal["literal"], ...]) -> Any:
     word = text.strip()
     if type(None) in alternatives and word.lower() in ("none", "null"):
@@ -141,18 +208,20 @@ def _from_string(text: str, alternatives: tuple[type | Literal["literal"], ...])
             return word.lower() in _TRUE
         if kind is int and re.fullmatch(r"[+-]?\d+", word):
             return int(word)
-        if kind is float:
+        if kind is float or kind is FloatOrInf:
             try:
                 number = float(word)
             except ValueError:
                 continue
-            if math.isfinite(number):
+            if math.isfinite(number) or (kind is FloatOrInf and not math.isnan(number)):
                 return number
         if kind == "literal":
             try:
-                return _tuples(ast.literal_eval(word))
+                value = _tuples(ast.literal_eval(word))
             except (ValueError, SyntaxError, MemoryError, RecursionError):
                 continue
+            if non_finite(value) is None:  # 1e999 is a literal too
+                return value
     if str in alternatives:
         return text
     raise ValueError
@@ -163,7 +232,7 @@ def _matches(value: Any, kind: type | Literal["literal"]) -> bool:
         return not isinstance(value, str)
     if kind is int:
         return isinstance(value, int) and not isinstance(value, bool)
-    if kind is float:  # NaN and inf are numbers: whether they are allowed is the option owner's call
+    if kind is float or kind is FloatOrInf:
         return isinstance(value, (int, float)) and not isinstance(value, bool)
     return isinstance(value, kind)
 
@@ -174,7 +243,9 @@ def convert(value: Any, annotation: Any, what: str) -> Any:
     A string is parsed as the first alternative it spells (bool words, an integer, a finite
     number, a Python literal for non-scalar types) or kept as a string where ``str`` is allowed;
     another value must already be one of the alternatives (an int is a valid float). Lists become
-    tuples. ``what`` names the option in the ValueError of a value that fits no alternative.
+    tuples. Numbers, also inside tuples and lists, must be finite: NaN is refused from every source,
+    and so is inf unless the option is annotated :class:`FloatOrInf`. ``what`` names the option in
+    the ValueError of a value that fits no alternative.
     """
     alternatives = kinds(annotation)
     names = " or ".join(k if isinstance(k, str) else k.__name__ for k in alternatives)
@@ -185,7 +256,8 @@ def convert(value: Any, annotation: Any, what: str) -> Any:
             raise ValueError(f"{what}: {value!r} is not a valid {names}") from None
     for kind in alternatives:
         if _matches(value, kind):
-            return float(value) if kind is float else _tuples(value)
+            out = float(value) if kind is float or kind is FloatOrInf else _tuples(value)
+            return check_finite(out, what, allow_inf=kind is FloatOrInf)
     raise ValueError(f"{what}: {value!r} is not a valid {names}")
 
 

@@ -32,7 +32,7 @@ import solvers
 from formulations.errors import MiocpBenchError
 from formulations.problem import ProblemError
 from formulations.registry import ProblemPluginError
-from formulations.spec import SpecError, spec_label, split_top_level
+from formulations.spec import SpecError, check_finite, check_option_key, spec_label, split_top_level
 
 from .inputs import InputError, loads_toml, read_text
 from .simulate import MODES
@@ -48,6 +48,8 @@ __all__ = [
     "parse_scenario",
     "solver_spec",
     "check_solver_spec",
+    "option_table",
+    "table_solver_spec",
 ]
 
 _SUITE_KEYS = {"description", "repetitions", "timeout_s", "matrix"}
@@ -142,17 +144,53 @@ def _strings(value: Any, where: str) -> tuple[str, ...]:
 def scenario_entry(name: str, options: Mapping[str, Any], where: str) -> ScenarioEntry:
     """A scenario name with its options, checked: an unknown name or option, or a value of the
     wrong type, is a SuiteError naming it. A registered plugin that is broken passes (its runs
-    become error rows); so do its options, unchecked."""
+    become error rows); so do its options, checked as :func:`option_table` checks any table and
+    finite (as are the options of a builder that takes ``**kwargs``, which no annotation checks)."""
+    options = option_table(options, f"{where}.options")
     try:
         scenario = formulations.get(name)
     except ProblemPluginError:
-        return name, dict(options)
+        _check_finite(options, where)
+        return name, options
     except ProblemError as exc:
         raise SuiteError(f"{where}: {exc}") from None
     try:
-        return name, scenario.check_options(options)
+        checked = scenario.check_options(options)
     except ProblemError as exc:
         raise SuiteError(f"{where}: {exc}") from None
+    _check_finite({k: v for k, v in checked.items() if k not in scenario.parameters}, where)
+    return name, checked
+
+
+def _check_finite(options: Mapping[str, Any], where: str) -> None:
+    for key, value in options.items():
+        try:
+            check_finite(value, f"{where}.options.{key}")
+        except ValueError as exc:
+            raise SuiteError(str(exc)) from None
+
+
+def option_table(options: Any, where: str, scalars: bool = False) -> dict[str, Any]:
+    """Options as every source gives them (a spec's, a suite's TOML table, a stored plan's),
+    checked alike: a table whose keys are identifiers (``integrator=euler,substeps`` would read
+    back as two options) and whose values are strings, numbers, booleans, null (JSON's none;
+    ``scalars``: nothing else) or arrays of them, no number NaN. Whether inf is allowed is the
+    option's field's call (:func:`formulations.spec.convert`). A SuiteError names ``where`` and the key."""
+    kinds = "strings, numbers or booleans" if scalars else "strings, numbers, booleans or arrays of them"
+    if not isinstance(options, Mapping):
+        raise SuiteError(f"{where}: must be a table of {kinds}, got {options!r:.80}")
+    for key, value in options.items():
+        try:
+            check_option_key(key, where)
+        except SpecError as exc:
+            raise SuiteError(str(exc)) from None
+        if value is not None and not (isinstance(value, str | int | float | bool) if scalars else plain_value(value)):
+            raise SuiteError(f"{where}: must be a table of {kinds}; {key} is {value!r:.80}")
+        try:
+            check_finite(value, f"{where}.{key}", allow_inf=True)
+        except ValueError as exc:
+            raise SuiteError(str(exc)) from None
+    return dict(options)
 
 
 def parse_scenario(spec: str, where: str) -> ScenarioEntry:
@@ -206,24 +244,20 @@ def _scenario(entry: Any, where: str) -> ScenarioEntry:
     raise SuiteError(f"{where}: must be 'NAME[k=v,...]' or {{ name = ..., options = {{...}} }}, got {entry!r}")
 
 
-def _table_entry(entry: dict, where: str) -> tuple[str, dict[str, Any]]:
-    """``{ name = ..., options = {...} }`` of a scenario or solver; option values are strings,
-    numbers, booleans, or arrays of them."""
+def _table_entry(entry: dict, where: str) -> tuple[str, Any]:
+    """``{ name = ..., options = {...} }`` of a scenario or solver (its options checked by the caller)."""
     unknown = sorted(set(entry) - {"name", "options"})
     if unknown:
         raise SuiteError(f"{where}: unknown key {unknown[0]!r} (known: name, options)")
     name, options = entry.get("name"), entry.get("options", {})
     if not isinstance(name, str) or not name.strip():
         raise SuiteError(f"{where}.name: must be a non-empty string, got {name!r}")
-    if not isinstance(options, dict) or not all(plain_value(v) for v in options.values()):
-        raise SuiteError(
-            f"{where}.options: must be a table of strings, numbers, booleans or arrays of them, got {options!r}"
-        )
     return name, options
 
 
 def plain_value(value: Any, depth: int = 0) -> bool:
-    if isinstance(value, list):
+    """A string, number, boolean, or a list (tuple) of them, at most 8 deep."""
+    if isinstance(value, list | tuple):
         return depth < 8 and all(plain_value(v, depth + 1) for v in value)
     return isinstance(value, str | int | float | bool)
 
@@ -247,20 +281,25 @@ def _injects(value: str) -> bool:
         return True
 
 
+def table_solver_spec(name: str, options: Any, where: str) -> str:
+    """The spec ``NAME[k=v,...]`` of a solver given as a name and a table of options (a suite's
+    TOML, a stored plan), once the table is checked (:func:`option_table`) and no value would
+    read back as more than one option."""
+    options = option_table(options, f"{where}.options", scalars=True)
+    for key, value in options.items():
+        if isinstance(value, str) and _injects(value):
+            raise SuiteError(
+                f"{where}.options.{key}: {value!r} would split into more options in the spec "
+                f"{name}[{key}=...]; a value holds no ',' '[' ']' outside parentheses"
+            )
+    return solver_spec(name, options)
+
+
 def _solver_entry(entry: Any, where: str) -> str:
     if isinstance(entry, str):
         spec = entry
     elif isinstance(entry, dict):
-        name, options = _table_entry(entry, where)
-        if not all(isinstance(v, str | int | float | bool) for v in options.values()):
-            raise SuiteError(f"{where}.options: solver options are strings, numbers or booleans, got {options!r}")
-        for key, value in options.items():
-            if isinstance(value, str) and _injects(value):
-                raise SuiteError(
-                    f"{where}.options.{key}: {value!r} would split into more options in the spec "
-                    f"{name}[{key}=...]; a value holds no ',' '[' ']' outside parentheses"
-                )
-        spec = solver_spec(name, options)
+        spec = table_solver_spec(*_table_entry(entry, where), where)
     else:
         raise SuiteError(f"{where}: must be 'NAME[k=v,...]' or {{ name = ..., options = {{...}} }}, got {entry!r}")
     check_solver_spec(spec, where)

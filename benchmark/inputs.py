@@ -1,6 +1,6 @@
 """Reading the files a run is given or finds (suite TOML, ``plan.json``, ``metadata.json``) within
-limits: at most :data:`MAX_FILE_BYTES` read (``--config /dev/zero`` ends at once), at most
-:data:`MAX_NESTING` levels of tables and arrays (a file nested 5000 deep is refused, not a
+limits: at most :data:`MAX_FILE_BYTES` read, or a plan's own limit (``--config /dev/zero`` ends
+at once), at most :data:`MAX_NESTING` levels of tables and arrays (a file nested 5000 deep is refused, not a
 RecursionError), and every stored name that becomes a file name checked by :func:`check_file_name`.
 Each failure is an :class:`InputError` with one line naming the file and the limit.
 """
@@ -16,7 +16,7 @@ from typing import Any
 from formulations.errors import MiocpBenchError
 
 MAX_FILE_BYTES = 4_000_000
-"""Largest suite, plan or metadata file read (a plan of 10,000 cases is about 2.5 MB)."""
+"""Largest suite or metadata file read (plans: ``benchmark.plan.MAX_PLAN_BYTES``)."""
 MAX_NESTING = 16
 """Deepest nesting of tables / arrays / objects (the harness's own files use 5)."""
 MAX_NAME_CHARS = 200
@@ -28,18 +28,19 @@ class InputError(MiocpBenchError, ValueError):
     """An input file too large, too deep, unreadable or not of the expected form."""
 
 
-def read_text(path: str | Path, what: str) -> str:
-    """The file's text, refusing more than :data:`MAX_FILE_BYTES` (read no further than that)."""
+def read_text(
+    path: str | Path, what: str, limit: int = MAX_FILE_BYTES, limit_name: str = "benchmark.inputs.MAX_FILE_BYTES"
+) -> str:
+    """The file's text, refusing more than ``limit`` bytes (read no further than that), the
+    message naming the constant ``limit_name`` (plans have their own, sized from their case limit)."""
     path = Path(path)
     try:
         with open(path, "rb") as handle:
-            data = handle.read(MAX_FILE_BYTES + 1)
+            data = handle.read(limit + 1)
     except OSError as exc:
         raise InputError(f"{path}: cannot read {what}: {exc.strerror or exc}") from None
-    if len(data) > MAX_FILE_BYTES:
-        raise InputError(
-            f"{path}: {what} larger than {MAX_FILE_BYTES:,} bytes (benchmark.inputs.MAX_FILE_BYTES); not read"
-        )
+    if len(data) > limit:
+        raise InputError(f"{path}: {what} larger than {limit:,} bytes ({limit_name}); not read")
     try:
         return data.decode("utf-8")
     except UnicodeDecodeError as exc:

@@ -24,14 +24,21 @@ from .suite import (
     check_repetitions,
     check_solver_spec,
     check_timeout,
-    plain_value,
     scenario_entry,
-    solver_spec,
+    table_solver_spec,
 )
 
 PLAN_FILE = "plan.json"
 MAX_CASES = 100_000
-"""Most cases a plan (or a suite) may hold."""
+"""Most cases a suite may declare and expand to, and a plan hold: checked when the suite is
+expanded (before anything is written or run) and when a plan is read."""
+PLAN_CASE_BYTES = 1_000
+"""Room per case in plan.json: a case is written on one line of 100 to 250 bytes."""
+MAX_PLAN_BYTES = MAX_CASES * PLAN_CASE_BYTES
+"""Largest plan.json read, sized from :data:`MAX_CASES`: a plan the harness writes is resumable."""
+_RESUME_ROOM = 1_000
+"""A plan is written only when it is this much below MAX_PLAN_BYTES: room for the ``--timeout``
+a later ``--resume`` may store in it."""
 MAX_TEXT_CHARS = 10_000
 
 
@@ -47,18 +54,43 @@ class RunPlan:
 
     @classmethod
     def of_suite(cls, suite: Suite, directory: Path, resume: bool = False, argv: list[str] | None = None) -> RunPlan:
-        return cls(suite, directory, suite_cases(suite), resume, list(argv or []))
+        """The suite's cases, refused (SuiteError) unless ``--resume`` could read their plan back:
+        at most :data:`MAX_CASES` cases (counted before the suite is expanded and after), a plan
+        file within :data:`MAX_PLAN_BYTES`, names and texts that :func:`check_plan` takes."""
+        where = f"suite {suite.name!r}" + (f" in {suite.source}" if suite.source[:6] not in ("", "suite ") else "")
+        check_case_count(declared_cases(suite), f"{where} declares", "(scenarios x solvers x repetitions)")
+        plan = cls(suite, directory, suite_cases(suite), resume, list(argv or []))
+        check_case_count(len(plan.cases), f"{where} expands to", "(a solver such as fixed runs once per mode)")
+        _check_header(plan._header(), where)
+        size = len(plan.text().encode("utf-8"))
+        if size > MAX_PLAN_BYTES - _RESUME_ROOM:
+            raise SuiteError(
+                f"{where}: its plan would be {size:,} bytes, more than --resume reads "
+                f"({MAX_PLAN_BYTES:,}, benchmark.plan.MAX_PLAN_BYTES); split the suite"
+            )
+        return plan
 
-    def write(self) -> None:
-        data = {
+    def _header(self) -> dict[str, Any]:
+        return {
             "suite": self.suite.name,
             "description": self.suite.description,
             "source": self.suite.source,
             "timeout_s": self.suite.timeout_s,
             "repetitions": self.suite.repetitions,
-            "cases": [asdict(c) for c in self.cases],
         }
-        atomic_write_text(self.directory / PLAN_FILE, json.dumps(data, indent=1) + "\n")
+
+    def text(self) -> str:
+        """plan.json's text: the suite's fields, then one case per line (the file grows by about
+        a case's size per case, so :data:`MAX_CASES` cases stay within :data:`MAX_PLAN_BYTES`)."""
+        try:
+            head = "".join(f"{json.dumps(k)}: {json.dumps(v, allow_nan=False)},\n" for k, v in self._header().items())
+            cases = ",\n".join(json.dumps(asdict(c), allow_nan=False, ensure_ascii=False) for c in self.cases)
+        except (TypeError, ValueError) as exc:  # not JSON: checked input never gets here
+            raise SuiteError(f"suite {self.suite.name}: its plan is not JSON: {exc}") from None
+        return "{\n" + head + '"cases": [\n' + cases + "\n]}\n"
+
+    def write(self) -> None:
+        atomic_write_text(self.directory / PLAN_FILE, self.text())
 
     @classmethod
     def read(cls, directory: Path, argv: list[str] | None = None) -> RunPlan:
@@ -68,11 +100,30 @@ class RunPlan:
         if not path.exists():
             raise SuiteError(f"--resume: {directory} has no {PLAN_FILE}; give the suite or selection again")
         try:
-            data = loads_json(read_text(path, "plan"), str(path))
+            data = loads_json(read_text(path, "plan", MAX_PLAN_BYTES, "benchmark.plan.MAX_PLAN_BYTES"), str(path))
         except InputError as exc:
             raise SuiteError(f"--resume: {exc}") from None
         suite, cases = check_plan(data, str(path))
         return cls(suite, directory, cases, True, list(argv or []))
+
+
+def declared_cases(suite: Suite) -> int:
+    """The cases a suite declares, before it is expanded (nothing built): each distinct
+    ``[[matrix]]`` block's scenarios x distinct solver specs, times the repetitions."""
+    blocks = {
+        (tuple(spec_label(name, options) for name, options in m.scenarios), tuple(dict.fromkeys(m.solvers)), m.mode)
+        for m in suite.matrices
+    }
+    return sum(len(scenarios) * len(specs) for scenarios, specs, _ in blocks) * suite.repetitions
+
+
+def check_case_count(count: int, what: str, why: str) -> None:
+    """A SuiteError unless ``count`` is at most :data:`MAX_CASES` (``what`` and ``why`` start and end the message)."""
+    if count > MAX_CASES:
+        raise SuiteError(
+            f"{what} {count:,} cases {why}, more than {MAX_CASES:,} (benchmark.plan.MAX_CASES); "
+            "split the suite or lower --repetitions"
+        )
 
 
 _PLAN_KEYS = {"suite", "description", "source", "timeout_s", "repetitions", "cases"}
@@ -88,7 +139,7 @@ def _text(data: dict, key: str, where: str, required: bool = False) -> str:
 
 def _case(entry: Any, where: str, checked: set[str]) -> Case:
     """One stored case, with the checks a suite's entries get: the scenario and its options
-    against the builder, the solver spec as ``--solver`` checks it."""
+    against the builder, the solver and its options as a suite's solver table."""
     if not isinstance(entry, dict) or set(entry) - _CASE_KEYS or not {"scenario", "solver"} <= set(entry):
         raise SuiteError(
             f"{where}: must be an object with scenario, solver and some of "
@@ -98,18 +149,31 @@ def _case(entry: Any, where: str, checked: set[str]) -> Case:
         case = Case(**entry)
     except (TypeError, ValueError) as exc:
         raise SuiteError(f"{where}: {exc}") from None
-    for key in ("options", "scenario_options"):
-        if not all(isinstance(k, str) and plain_value(v) for k, v in getattr(case, key).items()):
-            raise SuiteError(f"{where}: {key}: option values must be strings, numbers, booleans or arrays of them")
-    scenario = "scenario " + spec_label(case.scenario, case.scenario_options)
+    scenario = "scenario " + _identity(case.scenario, case.scenario_options)
     if scenario not in checked:  # each distinct scenario and solver spec is checked once
         scenario_entry(case.scenario, case.scenario_options, f"{where}: scenario")
         checked.add(scenario)
-    spec = solver_spec(case.solver, case.options)
-    if "solver " + spec not in checked:
-        check_solver_spec(spec, f"{where}: solver")
-        checked.add("solver " + spec)
+    solver = "solver " + _identity(case.solver, case.options)
+    if solver not in checked:
+        check_solver_spec(table_solver_spec(case.solver, case.options, f"{where}: solver"), f"{where}: solver")
+        checked.add(solver)
     return case
+
+
+def _identity(name: str, options: dict) -> str:
+    """What a stored scenario or solver is, exactly as stored (two spellings are checked twice)."""
+    return json.dumps([name, options], sort_keys=True, default=str)
+
+
+def _check_header(data: dict, where: str) -> Suite:
+    """The suite of a plan's fields other than its cases (those a suite gives it), checked."""
+    name = _text(data, "suite", where, required=True)
+    if not name.strip():
+        raise SuiteError(f"{where}: suite: must be a non-empty name")
+    timeout = data.get("timeout_s")
+    timeout = None if timeout is None else check_timeout(timeout, f"{where}: timeout_s")
+    repetitions = check_repetitions(data.get("repetitions", 1), f"{where}: repetitions")
+    return Suite(name, (), _text(data, "description", where), repetitions, timeout, _text(data, "source", where))
 
 
 def check_plan(data: Any, where: str) -> tuple[Suite, list[Case]]:
@@ -120,16 +184,10 @@ def check_plan(data: Any, where: str) -> tuple[Suite, list[Case]]:
     if unknown:
         raise SuiteError(f"--resume: {where}: unknown key {unknown[0]!r:.80} (known: {', '.join(sorted(_PLAN_KEYS))})")
     where = f"--resume: {where}"
-    name = _text(data, "suite", where, required=True)
-    if not name.strip():
-        raise SuiteError(f"{where}: suite: must be a non-empty name")
-    timeout = data.get("timeout_s")
-    timeout = None if timeout is None else check_timeout(timeout, f"{where}: timeout_s")
-    repetitions = check_repetitions(data.get("repetitions", 1), f"{where}: repetitions")
+    suite = _check_header(data, where)
     listed = data.get("cases")
     if not isinstance(listed, list) or len(listed) > MAX_CASES:
-        raise SuiteError(f"{where}: cases: must be a list of at most {MAX_CASES:,} cases")
+        raise SuiteError(f"{where}: cases: must be a list of at most {MAX_CASES:,} cases (benchmark.plan.MAX_CASES)")
     checked: set[str] = set()
     cases = [_case(entry, f"{where}: cases[{i}]", checked) for i, entry in enumerate(listed)]
-    suite = Suite(name, (), _text(data, "description", where), repetitions, timeout, _text(data, "source", where))
     return suite, cases

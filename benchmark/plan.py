@@ -9,7 +9,7 @@ checks them, names and seeds of the types the run id needs, sizes within the lim
 from __future__ import annotations
 
 import json
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
@@ -81,10 +81,12 @@ class RunPlan:
 
     def text(self) -> str:
         """plan.json's text: the suite's fields, then one case per line (the file grows by about
-        a case's size per case, so :data:`MAX_CASES` cases stay within :data:`MAX_PLAN_BYTES`)."""
+        a case's size per case, so :data:`MAX_CASES` cases stay within :data:`MAX_PLAN_BYTES`).
+        No value is NaN (every source refuses it); inf, which only a ``FloatOrInf`` option takes,
+        is written as Python's JSON writes it (``Infinity``) and read back the same."""
         try:
             head = "".join(f"{json.dumps(k)}: {json.dumps(v, allow_nan=False)},\n" for k, v in self._header().items())
-            cases = ",\n".join(json.dumps(asdict(c), allow_nan=False, ensure_ascii=False) for c in self.cases)
+            cases = ",\n".join(_case_json(c) for c in self.cases)
         except (TypeError, ValueError) as exc:  # not JSON: checked input never gets here
             raise SuiteError(f"suite {self.suite.name}: its plan is not JSON: {exc}") from None
         return "{\n" + head + '"cases": [\n' + cases + "\n]}\n"
@@ -127,7 +129,13 @@ def check_case_count(count: int, what: str, why: str) -> None:
 
 
 _PLAN_KEYS = {"suite", "description", "source", "timeout_s", "repetitions", "cases"}
-_CASE_KEYS = {f.name for f in fields(Case)}
+_CASE_FIELDS = tuple(f.name for f in fields(Case))
+_CASE_KEYS = set(_CASE_FIELDS)
+
+
+def _case_json(case: Case) -> str:
+    """A case as one line of JSON (its fields in order; not ``asdict``, which copies every value)."""
+    return json.dumps({k: getattr(case, k) for k in _CASE_FIELDS}, ensure_ascii=False)
 
 
 def _text(data: dict, key: str, where: str, required: bool = False) -> str:
@@ -162,7 +170,7 @@ def _case(entry: Any, where: str, checked: set[str]) -> Case:
 
 def _identity(name: str, options: dict) -> str:
     """What a stored scenario or solver is, exactly as stored (two spellings are checked twice)."""
-    return json.dumps([name, options], sort_keys=True, default=str)
+    return repr((name, sorted(options.items())))  # 1, 1.0, "1" and True stay apart
 
 
 def _check_header(data: dict, where: str) -> Suite:

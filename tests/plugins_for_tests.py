@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 
+from formulations.spec import FloatOrInf
 from solvers.base import Capabilities, Compiled, Solution, Solver
 
 
@@ -237,6 +239,11 @@ def small_problem(n_intervals: int = 6, v_max_mps: float = 1.0, horizon_s: float
         plant_integrator="euler",
         plant_substeps=1,
     )
+
+
+def unbounded_small_problem(v_max_mps: FloatOrInf = math.inf, n_intervals: int = 6):
+    """small_problem whose speed bound may be inf (no bound): an option that takes inf, never NaN."""
+    return small_problem(n_intervals, v_max_mps)
 
 
 def seeded_small_problem(seed: int = 0, n_intervals: int = 6):

@@ -246,6 +246,11 @@ def unbounded_small_problem(v_max_mps: FloatOrInf = math.inf, n_intervals: int =
     return small_problem(n_intervals, v_max_mps)
 
 
+def any_options_problem(**options):
+    """small_problem, taking any keyword (unchecked: no annotation says what they are)."""
+    return small_problem()
+
+
 def seeded_small_problem(seed: int = 0, n_intervals: int = 6):
     """small_problem with a start drawn from the seed: a generated scenario."""
     problem = small_problem(n_intervals)

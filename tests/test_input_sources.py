@@ -140,6 +140,16 @@ NON_FINITE = [
         lambda t: _plan(t, scenario="nsb_static", scenario_options={"starts_m": [[1.0, math.inf]]}),
         ["starts_m", "is not a finite number"],
     ),
+    # a builder that takes **kwargs: no annotation checks its options, and still no inf (on the
+    # command line its values are strings, given to it as they are)
+    (
+        lambda t: _toml(t, scenario='{ name = "plugins_for_tests:any_options_problem", options = { w = [1, inf] } }'),
+        ["matrix[0].scenarios[0].options.w", "is not a finite number"],
+    ),
+    (
+        lambda t: _plan(t, scenario="plugins_for_tests:any_options_problem", scenario_options={"w": -math.inf}),
+        ["cases[0]: scenario.options.w", "is not a finite number"],
+    ),
     # a solver's option: time_limit_s > 0 is its own check, which inf would pass
     (lambda t: _cli(t, solver="sur[time_limit_s=inf]"), ["time_limit_s"]),
     (lambda t: _toml(t, solver='{ name = "sur", options = { time_limit_s = inf } }'), ["time_limit_s"]),

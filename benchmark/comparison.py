@@ -27,6 +27,7 @@ import solvers
 from formulations.errors import MiocpBenchError
 
 from . import compare, problem_changes
+from .folder_files import remove_file
 from .metadata import now_iso
 from .storage import CorruptResults, atomic_write_text, check_folder, json_default
 from .tables import latex_grid, markdown_grid
@@ -330,8 +331,8 @@ def write_tables(result: Comparison, out: str | Path, command: str = "") -> list
     }
     texts["compare.json"] = json.dumps(metadata, indent=2, default=json_default) + "\n"
     for stale in ("paired.csv", "regressions.txt"):
-        if stale not in texts and (out / stale).is_file():
-            (out / stale).unlink()
+        if stale not in texts:
+            remove_file(out / stale)
     for name, text in texts.items():
         atomic_write_text(out / name, text)
     return [out / name for name in texts]

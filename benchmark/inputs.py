@@ -15,6 +15,8 @@ from typing import Any
 
 from formulations.errors import MiocpBenchError
 
+from .folder_files import CorruptResults, opened
+
 MAX_FILE_BYTES = 4_000_000
 """Largest suite, plan or metadata file read (a plan of 10,000 cases is about 2.5 MB)."""
 MAX_NESTING = 16
@@ -28,12 +30,19 @@ class InputError(MiocpBenchError, ValueError):
     """An input file too large, too deep, unreadable or not of the expected form."""
 
 
-def read_text(path: str | Path, what: str) -> str:
-    """The file's text, refusing more than :data:`MAX_FILE_BYTES` (read no further than that)."""
+def read_text(path: str | Path, what: str, folder: str | Path | None = None) -> str:
+    """The file's text, refusing more than :data:`MAX_FILE_BYTES` (read no further than that). A
+    file of a results ``folder`` is opened by :func:`benchmark.folder_files.open_file` (inside it,
+    no link: CorruptResults otherwise); a file the user named (``--config``) may be a link, but a
+    FIFO or device is refused there too, not read."""
     path = Path(path)
     try:
-        with open(path, "rb") as handle:
+        with opened(path if folder is not None else path.resolve(), folder=folder, what=what) as handle:
             data = handle.read(MAX_FILE_BYTES + 1)
+    except CorruptResults as exc:
+        if folder is not None:
+            raise
+        raise InputError(f"{path}: cannot read {what}: {str(exc).split(': ', 1)[-1]}") from None
     except OSError as exc:
         raise InputError(f"{path}: cannot read {what}: {exc.strerror or exc}") from None
     if len(data) > MAX_FILE_BYTES:

@@ -7,6 +7,9 @@ command and start time, which the holder writes into the lock file). The lock is
 (``flock``): it ends with its process, so the lock of a process that was killed is taken over
 by the next writer without any clean-up. Worker processes do not inherit it.
 
+The lock file is opened like every file of the folder (:func:`benchmark.folder_files.open_file`):
+a ``.lock`` that is a link or not a regular file is refused (CorruptResults), never written through.
+
 Locks are advisory and local to one machine (``flock`` on a network file system may not be
 shared between machines): two hosts writing one NFS folder is not supported.
 """
@@ -21,6 +24,8 @@ from datetime import UTC, datetime
 from pathlib import Path
 
 from formulations.errors import MiocpBenchError
+
+from .folder_files import open_file
 
 LOCK_FILE = ".lock"
 
@@ -51,11 +56,12 @@ class FolderLock:
         return self._fd is not None
 
     def acquire(self) -> FolderLock:
-        """Take the lock, or raise FolderBusy naming the live holder (the folder is created if missing)."""
+        """Take the lock, or raise FolderBusy naming the live holder (the folder is created if missing);
+        CorruptResults if ``.lock`` is a link or not a regular file (nothing is written then)."""
         if self._fd is not None:
             return self
         self.directory.mkdir(parents=True, exist_ok=True)
-        fd = os.open(self.directory / LOCK_FILE, os.O_RDWR | os.O_CREAT, 0o644)
+        fd = open_file(self.directory / LOCK_FILE, os.O_RDWR | os.O_CREAT, folder=self.directory, what="lock")
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:

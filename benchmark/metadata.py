@@ -100,7 +100,7 @@ def record(directory: str | os.PathLike, current: dict, problems: dict | None = 
     ``problems`` as the folder's ``problem_fingerprints`` (None: keep the file's)."""
     path = Path(directory) / "metadata.json"
     try:  # the store checked the file when it opened the folder (benchmark.storage.inspect_folder)
-        before = loads_json(read_text(path, "metadata"), str(path)) if path.exists() else {}
+        before = loads_json(read_text(path, "metadata", folder=directory), str(path)) if path.exists() else {}
         earlier = before.get("invocations", [])
         kept = before.get("problem_fingerprints")
     except (InputError, AttributeError):

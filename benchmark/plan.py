@@ -68,7 +68,7 @@ class RunPlan:
         if not path.exists():
             raise SuiteError(f"--resume: {directory} has no {PLAN_FILE}; give the suite or selection again")
         try:
-            data = loads_json(read_text(path, "plan"), str(path))
+            data = loads_json(read_text(path, "plan", folder=directory), str(path))
         except InputError as exc:
             raise SuiteError(f"--resume: {exc}") from None
         suite, cases = check_plan(data, str(path))

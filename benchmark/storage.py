@@ -16,8 +16,8 @@ results folder::
 
 from __future__ import annotations
 
+import io
 import os
-import tempfile
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -25,8 +25,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from formulations.errors import MiocpBenchError
-
+from .folder_files import TEMP_SUFFIX, CorruptResults, odd_entry, open_file, opened, remove_file, write_atomic
 from .inputs import InputError, check_file_name, inside, loads_json, read_text
 from .lock import FolderLock
 
@@ -109,13 +108,6 @@ TRAJECTORY_COLUMNS = ("t_s", "step_ms", "step_status")
 """Columns every stored trajectory has (besides one per state, mode, control and output)."""
 
 
-class CorruptResults(MiocpBenchError, ValueError):
-    """A results folder that cannot be read back as it was written; nothing in it is changed."""
-
-
-TEMP_SUFFIX = ".tmp"
-
-
 def json_default(value):
     """``json.dumps(..., default=json_default)``: numpy scalars and arrays as Python numbers and
     lists, anything else that JSON lacks (paths, timestamps) as its string."""
@@ -126,28 +118,19 @@ def json_default(value):
     return str(value)
 
 
-def _atomic_write(path: Path, write: Callable[[str], None]) -> None:
+def _atomic_write(path: Path, write: Callable[[str], None], folder: str | os.PathLike | None = None) -> None:
     """Write through a temporary file named after this process (``.NAME.<pid>.XXXX.tmp``), then
-    rename; the temporary file is removed on failure by its owner only."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.{os.getpid()}.", suffix=TEMP_SUFFIX)
-    os.close(fd)
-    try:
-        write(tmp)
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
+    rename (:func:`benchmark.folder_files.write_atomic`: no link written through or replaced)."""
+    write_atomic(path, write, folder=folder)
 
 
-def atomic_write_text(path: str | os.PathLike, text: str) -> None:
-    """Write a text file atomically (temporary file, then rename)."""
+def atomic_write_text(path: str | os.PathLike, text: str, folder: str | os.PathLike | None = None) -> None:
+    """Write a text file atomically (temporary file, then rename), inside ``folder`` (default: its parent)."""
 
     def write(tmp: str) -> None:
         Path(tmp).write_text(text, encoding="utf-8")
 
-    _atomic_write(Path(path), write)
+    _atomic_write(Path(path), write, folder)
 
 
 def write_parquet_atomic(path: str | os.PathLike, frame: pd.DataFrame) -> None:
@@ -165,15 +148,17 @@ def _pid_alive(pid: int) -> bool:
     return True
 
 
-def sweep_temporary_files(directory: Path) -> list[Path]:
+def sweep_temporary_files(directory: Path, folders: tuple[str, ...] = ("trajectories",)) -> list[Path]:
     """Remove the temporary files of writers that are gone (a rename that never happened: the file
-    it was for is intact); another live process's file is left alone. Returns what was removed."""
+    it was for is intact) in ``directory`` and its ``folders``; another live process's file is left
+    alone. Returns what was removed."""
     removed = []
-    for stale in [*directory.glob(f".*{TEMP_SUFFIX}"), *(directory / "trajectories").glob(f".*{TEMP_SUFFIX}")]:
+    found = [p for where in (directory, *(directory / f for f in folders)) for p in where.glob(f".*{TEMP_SUFFIX}")]
+    for stale in found:
         parts = stale.name.split(".")
         pid = next((int(p) for p in parts[2:-1] if p.isdigit()), None)
         if pid is None or (pid != os.getpid() and not _pid_alive(pid)):
-            stale.unlink(missing_ok=True)
+            remove_file(stale)
             removed.append(stale)
     return removed
 
@@ -194,7 +179,10 @@ def normalise(rows: pd.DataFrame) -> pd.DataFrame:
 
 def _read_rows(path: Path) -> pd.DataFrame:
     try:
-        return pd.read_parquet(path)
+        with opened(path) as handle:
+            return pd.read_parquet(handle)
+    except CorruptResults:
+        raise
     except Exception as exc:  # noqa: BLE001 - pyarrow raises many types for a damaged file
         raise CorruptResults(
             f"{path}: unreadable ({type(exc).__name__}: {exc}); truncated or not a results file? "
@@ -271,12 +259,15 @@ def csv_state(directory: Path, rows: pd.DataFrame) -> str:
     if not path.exists():
         return "behind"  # a copy: written again on open
     try:  # text as written (an error message "None" stays a string), empty numbers as NaN
-        csv = pd.read_csv(
-            path,
-            keep_default_na=False,
-            dtype={c: str for c in TEXT_COLUMNS},
-            na_values={c: [""] for c in INTEGER_COLUMNS + FLOAT_COLUMNS},
-        )
+        with opened(path) as handle:
+            csv = pd.read_csv(
+                handle,
+                keep_default_na=False,
+                dtype={c: str for c in TEXT_COLUMNS},
+                na_values={c: [""] for c in INTEGER_COLUMNS + FLOAT_COLUMNS},
+            )
+    except CorruptResults:
+        raise
     except Exception as exc:  # noqa: BLE001 - pandas raises many types for a damaged file
         raise CorruptResults(f"{path}: unreadable ({type(exc).__name__}: {exc}); nothing was changed") from None
     missing = [c for c in RESULT_COLUMNS + EXTRA_COLUMNS if c not in csv.columns and c not in LATER_COLUMNS]
@@ -309,7 +300,10 @@ def _check_trajectory(path: Path) -> None:
     import pyarrow.parquet as pq
 
     try:
-        names = set(pq.read_schema(path).names)
+        with opened(path) as handle:
+            names = set(pq.read_schema(handle).names)
+    except CorruptResults:
+        raise
     except Exception as exc:  # noqa: BLE001 - pyarrow raises many types for a damaged file
         raise CorruptResults(
             f"{path}: unreadable trajectory ({type(exc).__name__}: {exc}); nothing was changed"
@@ -324,7 +318,7 @@ def _check_metadata(directory: Path) -> None:
     if not path.exists():
         return
     try:
-        data = loads_json(read_text(path, "metadata"), str(path))
+        data = loads_json(read_text(path, "metadata", folder=directory), str(path))
     except InputError as exc:
         raise CorruptResults(f"{exc}; nothing was changed") from None
     invocations = data.get("invocations", []) if isinstance(data, dict) else None
@@ -362,9 +356,9 @@ def inspect_folder(directory: str | os.PathLike, metadata: bool = True) -> Folde
         if directory.is_dir()
         else []
     )
-    link = next((p for p in entries if p.is_symlink()), None)
-    if link is not None:  # a log or trajectory written through it would land outside the folder
-        raise CorruptResults(f"{link}: a symbolic link; this harness writes none. Nothing was changed")
+    odd = next(((p, kind) for p in entries if (kind := odd_entry(p))), None)
+    if odd is not None:  # a log or trajectory written through a link would land outside the folder; a FIFO blocks
+        raise CorruptResults(f"{odd[0]}: {odd[1]}; this harness writes none. Nothing was changed")
     if trajectories.exists() and not trajectories.is_dir():
         raise CorruptResults(f"{trajectories}: a file where the folder of trajectories belongs; nothing was changed")
     if metadata:
@@ -409,7 +403,7 @@ def _csv_header(path: Path) -> list[str] | None:
     import csv
 
     try:
-        with open(path, newline="", encoding="utf-8") as f:
+        with opened(path) as raw, io.TextIOWrapper(raw, encoding="utf-8", newline="") as f:
             return next(csv.reader(f), None)
     except OSError:
         return None
@@ -422,7 +416,7 @@ def _append_csv_line(path: Path, row: pd.DataFrame, header: list[str] | None) ->
     if header != list(row.columns):
         return False
     line = row.to_csv(index=False, header=False).encode("utf-8")
-    fd = os.open(path, os.O_WRONLY | os.O_APPEND)
+    fd = open_file(path, os.O_WRONLY | os.O_APPEND)
     try:
         size = os.fstat(fd).st_size
         if os.write(fd, line) == len(line):
@@ -502,7 +496,7 @@ class ResultsStore:
         if trajectory is not None and path is not None:
             _atomic_write(path, lambda p: trajectory.to_parquet(p, index=False))
         elif path is not None and path.is_file():
-            path.unlink()  # the new run of this case has no trajectory: do not leave the old one
+            remove_file(path)  # the new run of this case has no trajectory: do not leave the old one
         new = normalise(pd.DataFrame([row]))
         kept = self._rows if self._normalised else normalise(self._rows)
         replaced = bool(run_id) and "run_id" in kept and (kept["run_id"] == run_id).any()
@@ -519,7 +513,8 @@ class ResultsStore:
 
     def trajectory(self, run_id: str) -> pd.DataFrame:
         """The stored trajectory of one run."""
-        return pd.read_parquet(self._trajectory_path(run_id))
+        with opened(self._trajectory_path(run_id)) as handle:
+            return pd.read_parquet(handle)
 
 
 def load_results(directory: str | os.PathLike) -> pd.DataFrame:

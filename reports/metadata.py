@@ -18,6 +18,7 @@ from pathlib import Path
 
 import pandas as pd
 
+from benchmark.folder_files import CorruptResults
 from benchmark.inputs import InputError, loads_json, read_text
 from benchmark.metadata import machine as this_machine
 from benchmark.metadata import solver_versions as installed_versions
@@ -52,8 +53,8 @@ def _read_json(path: Path, notes: list[str]) -> dict:
     if not path.is_file():
         return {}
     try:
-        data = loads_json(read_text(path, "metadata"), path.name)  # bounded size and nesting
-    except InputError as exc:
+        data = loads_json(read_text(path, "metadata", folder=path.parent), path.name)  # bounded size and nesting
+    except (InputError, CorruptResults) as exc:
         notes.append(f"{path.name} is unreadable ({str(exc).split(': ', 1)[-1][:80]}); header from the results rows")
         return {}
     if not isinstance(data, dict):

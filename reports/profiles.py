@@ -13,6 +13,8 @@ import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
 
+from benchmark.folder_files import write_atomic
+
 from .svg import STYLE, label, new_figure, to_svg
 
 __all__ = ["METRIC_TITLES", "profile_figure", "write_profile_figures"]
@@ -62,7 +64,9 @@ def write_profile_figures(profiles: pd.DataFrame, directory: str | Path) -> list
             with plt.rc_context(STYLE):
                 for suffix in ("svg", "pdf"):
                     path = directory / f"profile_{metric}.{suffix}"
-                    fig.savefig(path, format=suffix, metadata={"Creator": None}, bbox_inches="tight")
+                    options = {"format": suffix, "metadata": {"Creator": None}, "bbox_inches": "tight"}
+                    # atomic: no link written through, no partial file left by a kill
+                    write_atomic(path, lambda tmp, f=fig, o=options: f.savefig(tmp, **o))
                     written.append(path)
         finally:
             plt.close(fig)

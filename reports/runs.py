@@ -16,6 +16,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from benchmark.folder_files import opened
+
 from .svg import label
 
 BASELINE_SOLVER = "logic"
@@ -76,7 +78,8 @@ def load_runs(rows: pd.DataFrame, directory: Path) -> list[Run]:
         path = directory / "trajectories" / f"{run_id}.parquet"
         if run_id and path.is_file():
             try:
-                frame = pd.read_parquet(path)
+                with opened(path, folder=directory) as handle:  # no link, no FIFO
+                    frame = pd.read_parquet(handle)
             except Exception:  # noqa: BLE001 - an unreadable trajectory is a run without figures
                 frame = None
             if frame is not None and ("t_s" not in frame or frame.empty):

@@ -29,10 +29,12 @@ import jinja2
 import pandas as pd
 
 from benchmark import problem_changes
+from benchmark.folder_files import check_file
 from benchmark.storage import atomic_write_text, load_results
 from benchmark.tables import scenario_labels
 
 from . import figures, many_runs, nsb_figures
+from .exports import Exports, check_exports
 from .metadata import run_metadata
 from .overview import overview
 from .pytest_benchmark import ReportError, render_pytest_benchmark
@@ -40,9 +42,9 @@ from .runs import Run, baseline, load_runs, robots
 from .scenario import ScenarioInfo, scenario_info
 from .summary import Table, summary_table
 from .svg import exported_as
-from .tables import clear_exports, record_exports, write_table
+from .tables import write_table
 
-__all__ = ["ReportError", "render", "render_pytest_benchmark"]
+__all__ = ["ReportError", "check_render", "render", "render_pytest_benchmark"]
 
 NSB_PROBLEM = "nsb"
 
@@ -355,25 +357,45 @@ def sections(results: pd.DataFrame, directory: Path, export: Path | None = None)
     return out
 
 
+FOLDER_FILES = ("results.parquet", "results.csv", "results.md", "metadata.json", "plan.json", ".lock")
+"""The results folder's own files (benchmark.storage, benchmark.lock), which a page must not replace;
+so must not its logs (``*.log``), hidden files (the manifest, temporary files) and trajectories."""
+
+
+def check_render(directory: str | os.PathLike, output: str | os.PathLike | None = None) -> Path:
+    """The page a render of ``directory`` writes (default DIR/report.html), after the checks it makes
+    before writing anything: ReportError if the page would replace one of the folder's own files
+    (:data:`FOLDER_FILES`, a log, a hidden file, a trajectory) or the folder; CorruptResults if the
+    page or a file beside it is a link or not a regular file (``reports.exports.check_exports``)."""
+    directory = Path(directory)
+    path = Path(output) if output else directory / "report.html"
+    folder, page = directory.resolve(), path.resolve()
+    own = page.parent == folder and (page.name in FOLDER_FILES or page.suffix == ".log" or page.name.startswith("."))
+    if own or page == folder or folder / "trajectories" in (page, *page.parents):
+        raise ReportError(f"{path}: one of the results folder's own files, not a page; write the report elsewhere")
+    check_file(path, what="report page")
+    check_exports(path.parent)
+    return path
+
+
 def render(directory: str | os.PathLike, output: str | os.PathLike | None = None) -> Path:
     """Write the report of a results folder; returns its path (default DIR/report.html). Every
     figure is also written as SVG and PDF to ``figures/`` and every table as CSV and LaTeX to
-    ``tables/`` beside the page (what an earlier render wrote there, and only that, is replaced: see
-    ``reports.tables.MANIFEST``)."""
+    ``tables/`` beside the page (what an earlier render wrote or started there, and only that, is
+    replaced: see :mod:`reports.exports`). Nothing is written before :func:`check_render` passed."""
     directory = Path(directory)
+    path = check_render(directory, output)
     results = load_results(directory)
-    path = Path(output) if output else directory / "report.html"
     export = path.parent  # figures/ and tables/ beside the page
-    before = clear_exports(export)
-    html = (
-        environment()
-        .get_template("report.html.j2")
-        .render(
-            meta=run_metadata(directory, results),
-            overview=overview(results, export, directory) if len(results) else None,
-            sections=sections(results, directory, export),
+    with Exports(export):
+        html = (
+            environment()
+            .get_template("report.html.j2")
+            .render(
+                meta=run_metadata(directory, results),
+                overview=overview(results, export, directory) if len(results) else None,
+                sections=sections(results, directory, export),
+            )
         )
-    )
-    atomic_write_text(path, html)
-    record_exports(export, before)
+        atomic_write_text(path, html)
     return path

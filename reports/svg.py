@@ -17,6 +17,7 @@ import contextvars
 import functools
 import io
 import itertools
+import os
 import re
 from collections.abc import Callable, Iterator
 from pathlib import Path
@@ -28,6 +29,8 @@ matplotlib.use("Agg")  # noqa: E402 - no display, no GUI toolkit: the report ren
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
+
+from .exports import write_export  # noqa: E402
 
 STYLE = {
     "svg.fonttype": "path",
@@ -101,16 +104,19 @@ def exported_as(path_stem: Path | None) -> Iterator[None]:
 
 
 def _export_pdf(fig: Figure) -> Path | None:
-    """Write the figure as ``<stem>.pdf`` (a free name) inside :func:`exported_as`; the path, or None."""
+    """Write the figure as ``<stem>.pdf`` (a name free for both the PDF and the SVG) inside
+    :func:`exported_as`, through the render's :class:`reports.exports.Exports`; the path, or None."""
     stem = _EXPORT.get()
     if stem is None:
         return None
-    stem.parent.mkdir(parents=True, exist_ok=True)
     path, k = stem, 1
-    while path.with_suffix(".pdf").exists():
+    while any(os.path.lexists(path.with_suffix(suffix)) for suffix in (".pdf", ".svg")):
         k += 1
         path = stem.with_name(f"{stem.name}-{k}")
-    fig.savefig(path.with_suffix(".pdf"), format="pdf", metadata={"Creator": None}, bbox_inches="tight")
+    write_export(
+        path.with_suffix(".pdf"),
+        lambda tmp: fig.savefig(tmp, format="pdf", metadata={"Creator": None}, bbox_inches="tight"),
+    )
     return path
 
 
@@ -127,7 +133,8 @@ def to_svg(fig: Figure) -> str:
     svg = buf.getvalue()
     svg = compact(_COMMENT.sub("", svg[svg.index("<svg") :]), f"f{next(_COUNTER)}-")
     if exported is not None:  # the same picture as a file of its own (the page's compact SVG)
-        exported.with_suffix(".svg").write_text('<?xml version="1.0" encoding="utf-8"?>\n' + svg, encoding="utf-8")
+        text = '<?xml version="1.0" encoding="utf-8"?>\n' + svg
+        write_export(exported.with_suffix(".svg"), lambda tmp: Path(tmp).write_text(text, encoding="utf-8"))
     return svg
 
 

@@ -28,10 +28,11 @@ from formulations.registry import ProblemPluginError
 from solvers.base import SolverError
 
 from .executor import DaskExecutor, LocalExecutor, SchedulerError, run_cases
+from .folder_files import check_file, open_file
 from .inputs import InputError
 from .lock import FolderBusy, FolderLock
 from .metadata import invocation, now_iso, problem_fingerprints, record
-from .plan import RunPlan
+from .plan import PLAN_FILE, RunPlan
 from .progress import Progress
 from .runner import Case, build_problem, file_name_part, run_case
 from .show import describe
@@ -249,6 +250,14 @@ def log_path(directory: Path, suite: str) -> Path:
     return directory / f"{file_name_part(suite)}.log"
 
 
+class _FolderLog(logging.FileHandler):
+    """A log file of a results folder, opened like every file there (no link, no FIFO: CorruptResults)."""
+
+    def _open(self):
+        fd = open_file(self.baseFilename, os.O_WRONLY | os.O_APPEND | os.O_CREAT, what="log")
+        return os.fdopen(fd, "a", encoding=self.encoding, errors=self.errors)
+
+
 def _suite_log(directory: Path, suite: str) -> logging.Logger:
     """The suite's log file in the results folder (appended to by every invocation)."""
     log = logging.getLogger(f"miocp_bench.suite.{directory.resolve()}.{suite}")
@@ -257,7 +266,7 @@ def _suite_log(directory: Path, suite: str) -> logging.Logger:
     for handler in list(log.handlers):
         log.removeHandler(handler)
         handler.close()
-    handler = logging.FileHandler(log_path(directory, suite), encoding="utf-8")
+    handler = _FolderLog(log_path(directory, suite), encoding="utf-8")
     handler.setFormatter(logging.Formatter("%(asctime)s %(message)s"))
     log.addHandler(handler)
     return log
@@ -274,8 +283,27 @@ def _open_store(directory: Path, command: str) -> ResultsStore:
         raise UsageError(f"corrupted results folder: {exc}") from None
 
 
+def _check_outputs(args: argparse.Namespace, plan: RunPlan) -> None:
+    """The files a run writes besides the store's (which checks its own on opening: lock, results,
+    trajectories) are each a regular file or not there yet (no link, FIFO or folder in their place),
+    and the report can be written: checked before anything is written."""
+    directory = plan.directory
+    if not directory.is_dir():
+        return
+    try:
+        for name in (PLAN_FILE, "metadata.json", "results.md", log_path(directory, plan.suite.name).name):
+            check_file(directory / name, folder=directory)
+        if not args.no_report:
+            from reports import check_render
+
+            check_render(directory)
+    except MiocpBenchError as exc:  # CorruptResults, or the report's ReportError
+        raise UsageError(f"corrupted results folder: {exc}" if isinstance(exc, CorruptResults) else str(exc)) from None
+
+
 def _cmd_run(args: argparse.Namespace) -> int:
     plan = _plan(args)
+    _check_outputs(args, plan)
     executor = _executor(args)
     command = " ".join([PROG, *plan.argv])
     # an existing folder is locked and checked before a cluster starts; a new one is made only
@@ -441,16 +469,16 @@ def _cmd_report(args: argparse.Namespace) -> int:
     if not args.directory:
         raise UsageError("report: give a results folder (or --from-pytest-benchmark FILE.json)")
     directory = Path(args.directory)
-    if not (directory / "results.parquet").is_file():
-        raise UsageError(f"report: no results.parquet in {directory}")
-    output = Path(args.output) if args.output else directory / "report.html"
     lock = FolderLock(directory, " ".join([PROG, *args.argv]))
     try:
+        if not directory.is_dir() or not check_file(directory / "results.parquet", folder=directory):
+            raise UsageError(f"report: no results.parquet in {directory}")
+        output = reports.check_render(directory, args.output)  # before anything is written
         if directory.resolve() in output.resolve().parents:
             lock.acquire()  # it writes into the folder: not while a run writes there
         check_folder(directory)  # the folder check of --resume
         print(reports.render(directory, output))
-    except FolderBusy as exc:
+    except (FolderBusy, reports.ReportError) as exc:
         raise UsageError(str(exc)) from None
     except CorruptResults as exc:
         raise UsageError(f"corrupted results folder: {exc}") from None
@@ -529,7 +557,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         if args.command == "compare":
             return _cmd_compare(args)
         return _cmd_report(args)
-    except (UsageError, SchedulerError) as exc:
+    except (UsageError, SchedulerError, CorruptResults) as exc:  # a link or FIFO met in a folder, too
         print(f"{PROG}: error: {exc}", file=sys.stderr)
         return 2
     except BrokenPipeError:  # the reader of stdout left (``miocp-bench list | head``): it had what it wanted

@@ -15,6 +15,8 @@ from typing import Any
 
 from formulations.errors import MiocpBenchError
 
+from .folder_files import CorruptResults, opened
+
 MAX_FILE_BYTES = 4_000_000
 """Largest suite or metadata file read (plans: ``benchmark.plan.MAX_PLAN_BYTES``)."""
 MAX_NESTING = 16
@@ -29,14 +31,25 @@ class InputError(MiocpBenchError, ValueError):
 
 
 def read_text(
-    path: str | Path, what: str, limit: int = MAX_FILE_BYTES, limit_name: str = "benchmark.inputs.MAX_FILE_BYTES"
+    path: str | Path,
+    what: str,
+    folder: str | Path | None = None,
+    limit: int = MAX_FILE_BYTES,
+    limit_name: str = "benchmark.inputs.MAX_FILE_BYTES",
 ) -> str:
     """The file's text, refusing more than ``limit`` bytes (read no further than that), the
-    message naming the constant ``limit_name`` (plans have their own, sized from their case limit)."""
+    message naming the constant ``limit_name`` (plans have their own, sized from their case
+    limit). A file of a results ``folder`` is opened by :func:`benchmark.folder_files.open_file`
+    (inside it, no link: CorruptResults otherwise); a file the user named (``--config``) may be a
+    link, but a FIFO or device is refused there too, not read."""
     path = Path(path)
     try:
-        with open(path, "rb") as handle:
+        with opened(path if folder is not None else path.resolve(), folder=folder, what=what) as handle:
             data = handle.read(limit + 1)
+    except CorruptResults as exc:
+        if folder is not None:
+            raise
+        raise InputError(f"{path}: cannot read {what}: {str(exc).split(': ', 1)[-1]}") from None
     except OSError as exc:
         raise InputError(f"{path}: cannot read {what}: {exc.strerror or exc}") from None
     if len(data) > limit:

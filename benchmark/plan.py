@@ -102,7 +102,10 @@ class RunPlan:
         if not path.exists():
             raise SuiteError(f"--resume: {directory} has no {PLAN_FILE}; give the suite or selection again")
         try:
-            data = loads_json(read_text(path, "plan", MAX_PLAN_BYTES, "benchmark.plan.MAX_PLAN_BYTES"), str(path))
+            text = read_text(
+                path, "plan", folder=directory, limit=MAX_PLAN_BYTES, limit_name="benchmark.plan.MAX_PLAN_BYTES"
+            )
+            data = loads_json(text, str(path))
         except InputError as exc:
             raise SuiteError(f"--resume: {exc}") from None
         suite, cases = check_plan(data, str(path))

@@ -33,7 +33,7 @@ from .lock import FolderBusy, FolderLock
 from .metadata import invocation, now_iso, problem_fingerprints, record
 from .plan import RunPlan
 from .progress import Progress
-from .runner import Case, build_problem, file_name_part, run_case
+from .runner import Case, build_problem, canonical_options, file_name_part, run_case, stored_identities
 from .show import describe
 from .simulate import MODES
 from .storage import CorruptResults, ResultsStore, atomic_write_text, check_folder, json_default, normalise
@@ -299,7 +299,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
 def _execute(args: argparse.Namespace, plan: RunPlan, executor, store: ResultsStore) -> int:
     """Run the plan's missing cases into ``store``; write results.md, the report and metadata."""
-    done = store.run_ids if plan.resume else set()
+    done = stored_identities(store.rows, store.run_ids) if plan.resume else set()
     todo = [c for c in plan.cases if c.run_id not in done]
     current = invocation(
         " ".join([PROG, *plan.argv]),
@@ -412,7 +412,7 @@ def _cmd_solve(args: argparse.Namespace) -> int:
         check_solver_spec(args.solver, "--solver")
     except (ProblemError, SolverError, SuiteError) as exc:
         raise UsageError(str(exc)) from None
-    case = Case(scenario, name, options, "open_loop", 0, scenario_options)
+    case = Case(scenario, name, canonical_options(name, options), "open_loop", 0, scenario_options)
     try:
         problem = build_problem(case)
     except ProblemPluginError:

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import math
 import random
 import re
 import time
@@ -28,7 +29,7 @@ from formulations.fingerprint import problem_fingerprint
 from formulations.limits import check_nlp_memory
 from formulations.problem import Problem, ProblemError
 from formulations.registry import ProblemPluginError
-from formulations.spec import options_json, spec_label
+from formulations.spec import option_text, options_json, spec_label
 from solvers.registry import PluginError
 
 from .inputs import MAX_NAME_CHARS
@@ -89,7 +90,10 @@ class Case:
 
     @property
     def run_id(self) -> str:
-        """The case's identity (and its trajectory's file name): every field of the case."""
+        """The case's identity (and its trajectory's file name): every field of the case. Cases
+        made by :func:`expand` hold their solver options in canonical form, so one configuration
+        has one run id (``options`` is hashed as it is: a case of another spelling, e.g. from a
+        plan an earlier version wrote, keeps the id that spelling had)."""
         scenario = file_name_part(self.scenario)
         if self.scenario_options:
             scenario += f"-{_digest(self.scenario_options)}"
@@ -127,6 +131,47 @@ def _expansion_problem(name: str, options: dict[str, Any]) -> Problem | None:
         return None
 
 
+def spec_text(value: Any) -> str:
+    """An option value as the canonical spec writes it: booleans ``true``/``false``, a whole float
+    as an integer (``30``), another float in its shortest form without exponent padding
+    (``1e-6``), anything else as :func:`formulations.spec.option_text` writes it."""
+    if isinstance(value, float) and math.isfinite(value):
+        if value.is_integer() and abs(value) < 1e15:
+            return str(int(value))
+        return re.sub(r"e\+?(-?)0*(\d)", r"e\1\2", repr(value))
+    return option_text(value)
+
+
+def canonical_options(solver: str | type[solvers.Solver], options: Mapping[str, Any]) -> dict[str, Any]:
+    """One configuration, one spelling: ``options`` read into the solver's typed options (defaults
+    filled, presets expanded), then written back as the options that differ from the defaults
+    (:meth:`~solvers.Solver.options_json`), each value as a spec writes it (:func:`spec_text`).
+    ``sur``, ``sur[preset=fast]`` and ``sur[max_iter=3000]`` are all ``{}``; ``sur[preset=paper]``
+    stays ``{"preset": "paper"}``. Options the solver refuses, a solver that does not load or
+    construct, and a form that would not construct the same typed options again are kept as given
+    (the run's row then says what is wrong)."""
+    try:
+        cls = solvers.get(solver)
+        given = cls(**options)
+        minimal = json.loads(given.options_json())
+        canonical = {str(k): spec_text(v) for k, v in minimal.items()}
+        if cls(**canonical).options == given.options:
+            return canonical
+    except Exception:  # noqa: BLE001 - the run reports it; identity falls back to the options as given
+        pass
+    return dict(options)
+
+
+def options_column(solver: str, options: Mapping[str, Any]) -> str:
+    """The ``options`` column of a run of ``solver`` with ``options``: the options that differ from
+    the defaults as canonical JSON (:meth:`~solvers.Solver.options_json`), the same whether the
+    run finished or not; the options as given (JSON) where the solver does not construct."""
+    try:
+        return solvers.get(solver)(**options).options_json()
+    except Exception:  # noqa: BLE001 - a broken or refusing solver: its row says why
+        return json.dumps(dict(options), sort_keys=True, default=str)
+
+
 def _int_or_none(text: Any) -> int | None:
     try:
         return int(text) or None
@@ -140,7 +185,9 @@ def expand(
     mode: str = "closed_loop",
     seeds: Iterable[int] = (0,),
 ) -> list[Case]:
-    """All cases of a matrix; unknown scenario or solver names raise (ProblemError / SolverError)."""
+    """All cases of a matrix, each solver's options in canonical form (:func:`canonical_options`:
+    one configuration however it is spelled is one case); unknown scenario or solver names raise
+    (ProblemError / SolverError)."""
     if mode not in MODES:
         raise ProblemError(f"mode: unknown mode {mode!r} (known: {', '.join(MODES)})")
     parsed = []
@@ -160,6 +207,8 @@ def expand(
             if problem is not None:  # a graph this machine cannot hold: refused before any run
                 check_nlp_memory(problem, _int_or_none(options.get("substeps")))
             variants = [dict(options)] if cls is None or problem is None else cls.expand_options(problem, options)
+            if cls is not None:  # one configuration, one run id: `sur` and `sur[preset=fast]` are one case
+                variants = [canonical_options(cls, v) for v in variants]
             cases += [
                 Case(scenario, name, dict(v), mode, seed, dict(scenario_options)) for v in variants for seed in seeds
             ]
@@ -174,6 +223,35 @@ def suite_cases(suite: Suite) -> list[Case]:
         for case in expand(matrix.scenarios, matrix.solvers, matrix.mode, range(suite.repetitions)):
             cases.setdefault(case.run_id, case)
     return list(cases.values())
+
+
+def _row_case(row: Mapping[str, Any]) -> Case | None:
+    """The case a stored row is a run of, its options in canonical form; None for a row that
+    does not describe one."""
+    try:
+        options, scenario_options = json.loads(row["options"] or "{}"), json.loads(row["scenario_options"] or "{}")
+        if not isinstance(options, dict):
+            return None
+        seed = int(row["seed"])
+        return Case(row["scenario"], row["solver"], options, row["mode"], seed, scenario_options)
+    except (KeyError, TypeError, ValueError):
+        return None
+
+
+def stored_identities(rows: pd.DataFrame, run_ids: set[str]) -> set[str]:
+    """``run_ids`` (of stored runs that are complete) and the canonical run id of each of their
+    rows: a row that an earlier version stored under its options as written (``sur[max_iter=3000]``)
+    is recognised as the canonical case (``sur``) by ``--resume``."""
+    found, canonical = set(run_ids), {}
+    for row in rows[rows["run_id"].isin(run_ids)].to_dict("records"):
+        case = _row_case(row)
+        if case is None:
+            continue
+        key = (case.solver, row["options"])
+        if key not in canonical:
+            canonical[key] = canonical_options(case.solver, case.options)
+        found.add(Case(case.scenario, case.solver, canonical[key], case.mode, case.seed, case.scenario_options).run_id)
+    return found
 
 
 def build_problem(case: Case) -> Problem:
@@ -202,7 +280,7 @@ def base_row(case: Case) -> dict:
         "scenario_options": options_json(case.scenario_options),
         "problem_fingerprint": "",
         "solver": case.solver,
-        "options": json.dumps(case.options, sort_keys=True),
+        "options": options_column(case.solver, case.options),
         "mode": case.mode,
         "seed": case.seed,
         "version": package_version(),

@@ -313,6 +313,42 @@ def checked_result(case: Case, result: object) -> RunResult:
     )
 
 
+IDENTITY_COLUMNS = ("run_id", "scenario", "solver", "mode", "seed")
+"""The columns of a row that say which case it is a run of; they must be its case's."""
+
+
+def _same(value: object, expected: object) -> bool:
+    try:
+        return type(value) is type(expected) and bool(value == expected)
+    except Exception:  # noqa: BLE001 - a value that cannot be compared is not the case's
+        return False
+
+
+def checked_row(result: RunResult) -> RunResult:
+    """``result`` if its row is a row of its case, from whichever executor (a worker's row file, a
+    Dask result): a dict with every column :func:`~benchmark.runner.base_row` writes and a status
+    of the contract, its run id, scenario, solver, mode and seed those of the case, its trajectory
+    a DataFrame or None. Otherwise an error row of the case saying what was wrong, and nothing of
+    the result is stored: a row carrying another case's run id cannot replace that case's row."""
+    case, row = result.case, result.row
+    if not isinstance(row, dict):
+        return _error_result(case, f"the run returned a {type(row).__name__} as its row; nothing of it was stored")
+    expected = base_row(case)
+    missing = [c for c in [*expected, "status"] if c not in row]
+    wrong = [c for c in IDENTITY_COLUMNS if c not in missing and not _same(row[c], expected[c])]
+    if missing:
+        why = f"has no column {', '.join(missing)}"
+    elif wrong:
+        why = f"has {wrong[0]} {str(row[wrong[0]])[:80]!r}, not this run's"
+    elif row["status"] not in solvers.STATUSES:
+        why = f"has status {str(row['status'])[:40]!r}, not one of {', '.join(solvers.STATUSES)}"
+    elif not (result.trajectory is None or isinstance(result.trajectory, pd.DataFrame)):
+        why = f"came with a {type(result.trajectory).__name__} as its trajectory"
+    else:
+        return result
+    return _error_result(case, f"the row returned for {case.run_id} {why}; nothing of it was stored")
+
+
 def _error_result(case: Case, error: str) -> RunResult:
     row = base_row(case)
     row.update(status="error", error=error)
@@ -537,6 +573,7 @@ def run_cases(
     ``on_notice(case, line)`` gets what a running worker announces (e.g. a compile to C)."""
     rows = []
     for result in (executor or LocalExecutor(1)).run(cases, timeout_s, on_notice=on_notice):
+        result = checked_row(result)
         if store is not None:
             store.append(result.row, result.trajectory)
         if on_result is not None:

@@ -29,6 +29,7 @@ from formulations.errors import MiocpBenchError
 
 from .inputs import InputError, check_file_name, inside, loads_json, read_text
 from .lock import FolderLock
+from .steady_read import read_steady
 
 __all__ = [
     "RESULT_COLUMNS",
@@ -192,14 +193,30 @@ def normalise(rows: pd.DataFrame) -> pd.DataFrame:
     return out
 
 
+MAX_ROWS = 1_000_000
+"""Most rows a results.parquet may hold (read from its footer first): ten plans at the case limit,
+about 1 GB once read (1 kB a row); a few MB of Parquet can declare tens of millions of rows."""
+
+
 def _read_rows(path: Path) -> pd.DataFrame:
+    """The rows of results.parquet, after its footer said how many (at most :data:`MAX_ROWS`)."""
+    import pyarrow.parquet as pq
+
     try:
-        return pd.read_parquet(path)
+        with open(path, "rb") as handle:
+            n_rows = pq.read_metadata(handle).num_rows
+            if n_rows <= MAX_ROWS:
+                handle.seek(0)
+                return pd.read_parquet(handle)
     except Exception as exc:  # noqa: BLE001 - pyarrow raises many types for a damaged file
         raise CorruptResults(
             f"{path}: unreadable ({type(exc).__name__}: {exc}); truncated or not a results file? "
             "Nothing was changed: move it away or restore it"
         ) from None
+    raise CorruptResults(
+        f"{path}: declares {n_rows:,} rows, more than {MAX_ROWS:,} (benchmark.storage.MAX_ROWS); not read, "
+        "nothing was changed: split the folder or move the file away"
+    )
 
 
 def _check_columns(rows: pd.DataFrame, path: Path) -> None:
@@ -263,10 +280,26 @@ def _same_values(a: pd.DataFrame, b: pd.DataFrame) -> tuple[int, str] | None:
     return None
 
 
+def _published_next(stored: pd.DataFrame, csv: pd.DataFrame) -> bool:
+    """Whether ``csv`` is ``stored`` and one more run (between the store's CSV write and its Parquet
+    rename): a row of a new run id, or one that replaces the row of its run id, started at another
+    time (an edited last row is not taken for one), moved to the end."""
+    if len(csv) == 0 or len(csv) not in (len(stored), len(stored) + 1):
+        return False
+    last = csv.iloc[-1]
+    old = stored[stored["run_id"] == last["run_id"]]
+    replacing = len(csv) == len(stored)
+    if len(old) != int(replacing) or (replacing and old["started_at"].iloc[0] == last["started_at"]):
+        return False
+    kept = stored[stored["run_id"] != last["run_id"]].reset_index(drop=True)
+    return _same_values(kept, csv.iloc[:-1].reset_index(drop=True)) is None
+
+
 def csv_state(directory: Path, rows: pd.DataFrame) -> str:
-    """``"same"`` if results.csv holds exactly ``rows``; ``"behind"`` if it holds all but the last
-    (a writer killed between the Parquet and the CSV file: the store rewrites it); otherwise a
-    CorruptResults naming the first row and column that differ."""
+    """``"same"`` if results.csv holds exactly ``rows``; ``"ahead"`` if one more run (a writer
+    between its two writes, or killed there: :func:`_published_next`); ``"behind"`` if all but the
+    last (an earlier version killed between them); the store rewrites both. Otherwise a
+    CorruptResults naming the first row and column that differ. Reads ``len(rows) + 2`` rows at most."""
     path = directory / "results.csv"
     if not path.exists():
         return "behind"  # a copy: written again on open
@@ -276,6 +309,7 @@ def csv_state(directory: Path, rows: pd.DataFrame) -> str:
             keep_default_na=False,
             dtype={c: str for c in TEXT_COLUMNS},
             na_values={c: [""] for c in INTEGER_COLUMNS + FLOAT_COLUMNS},
+            nrows=len(rows) + 2,
         )
     except Exception as exc:  # noqa: BLE001 - pandas raises many types for a damaged file
         raise CorruptResults(f"{path}: unreadable ({type(exc).__name__}: {exc}); nothing was changed") from None
@@ -285,8 +319,12 @@ def csv_state(directory: Path, rows: pd.DataFrame) -> str:
     stored, csv = normalise(rows), normalise(csv)
     if len(csv) == len(stored) and _same_values(stored, csv) is None:
         return "same"
+    if _published_next(stored, csv):
+        return "ahead"
     if len(csv) == len(stored) - 1 and _same_values(stored.iloc[:-1].reset_index(drop=True), csv) is None:
         return "behind"
+    if len(csv) > len(stored) + 1:
+        _differs(path, f"holds more than {len(stored) + 1} rows, results.parquet {len(stored)}")
     if len(csv) != len(stored):
         _differs(path, f"holds {len(csv)} rows, results.parquet {len(stored)}")
     row, col = _same_values(stored, csv)
@@ -334,6 +372,23 @@ def _check_metadata(directory: Path) -> None:
         )
 
 
+def _read_pair(directory: Path) -> tuple[pd.DataFrame, str] | None:
+    """The rows of results.parquet, checked, and the state of results.csv against them
+    (:func:`csv_state`); None when the folder has no rows yet."""
+    parquet = directory / "results.parquet"
+    if not parquet.exists():
+        if (directory / "results.csv").exists():
+            raise CorruptResults(
+                f"{directory / 'results.csv'}: present without results.parquet (this harness writes "
+                "both); nothing was changed: restore results.parquet or start a new folder"
+            )
+        return None
+    rows = _read_rows(parquet)
+    _check_columns(rows, parquet)
+    _check_run_ids(rows, parquet)
+    return rows, csv_state(directory, rows)
+
+
 @dataclass
 class FolderCheck:
     """What :func:`check_folder` found: the stored rows, and the run ids of rows whose run had a
@@ -352,7 +407,6 @@ def inspect_folder(directory: str | os.PathLike, metadata: bool = True) -> Folde
     ``trajectories`` that is not a folder, a damaged metadata.json (unless ``metadata`` is False:
     the report shows such a file as a note)."""
     directory = Path(directory)
-    parquet = directory / "results.parquet"
     trajectories = directory / "trajectories"
     entries = (
         [
@@ -369,17 +423,12 @@ def inspect_folder(directory: str | os.PathLike, metadata: bool = True) -> Folde
         raise CorruptResults(f"{trajectories}: a file where the folder of trajectories belongs; nothing was changed")
     if metadata:
         _check_metadata(directory)
-    if not parquet.exists():
-        if (directory / "results.csv").exists():
-            raise CorruptResults(
-                f"{directory / 'results.csv'}: present without results.parquet (this harness writes "
-                "both); nothing was changed: restore results.parquet or start a new folder"
-            )
+    pair = read_steady(  # read again if a writer published while this read
+        [directory / "results.parquet", directory / "results.csv"], lambda: _read_pair(directory), CorruptResults
+    )
+    if pair is None:
         return FolderCheck(pd.DataFrame(columns=RESULT_COLUMNS + EXTRA_COLUMNS))
-    rows = _read_rows(parquet)
-    _check_columns(rows, parquet)
-    _check_run_ids(rows, parquet)
-    csv = csv_state(directory, rows)
+    rows, csv = pair
     missing = []
     for run_id, n_steps in zip(rows["run_id"], pd.to_numeric(rows["n_steps"], errors="coerce")):
         path = trajectories / f"{run_id}.parquet"
@@ -489,7 +538,9 @@ class ResultsStore:
         return inside(self.directory, self.trajectory_dir / f"{run_id}.parquet", "trajectory")
 
     def append(self, row: dict, trajectory: pd.DataFrame | None = None) -> None:
-        """Store one finished run: its trajectory first, then the rows files.
+        """Store one finished run: its trajectory first, then results.csv, then results.parquet,
+        whose rename publishes it (a reader sees the CSV one run ahead at most: :func:`csv_state`;
+        the first row goes to the Parquet file first, as a CSV alone would be damage).
 
         A run with the ``run_id`` of a stored one replaces it (row and trajectory): running the
         same case again into the same folder updates it instead of leaving a stale duplicate.
@@ -497,25 +548,37 @@ class ResultsStore:
         """
         if not self.lock.held:
             raise RuntimeError(f"{self.directory}: the results store is closed")
-        run_id = row.get("run_id") or ""
-        path = self._trajectory_path(run_id) if run_id else None
-        if trajectory is not None and path is not None:
+        run_id = row.get("run_id")
+        if not run_id:
+            raise InputError(f"{self.directory}: a row without a run_id is not stored (every row needs one)")
+        path = self._trajectory_path(run_id)
+        if trajectory is not None:
             _atomic_write(path, lambda p: trajectory.to_parquet(p, index=False))
-        elif path is not None and path.is_file():
+        elif path.is_file():
             path.unlink()  # the new run of this case has no trajectory: do not leave the old one
         new = normalise(pd.DataFrame([row]))
         kept = self._rows if self._normalised else normalise(self._rows)
-        replaced = bool(run_id) and "run_id" in kept and (kept["run_id"] == run_id).any()
+        replaced = "run_id" in kept and (kept["run_id"] == run_id).any()
         if replaced:
             kept = kept[kept["run_id"] != run_id]
         self.missing_trajectories = [r for r in self.missing_trajectories if r != run_id]
         rows = new if kept.empty else pd.concat([kept, new], ignore_index=True)  # two normalised: normalised
-        _atomic_write(self.directory / "results.parquet", lambda p: rows.to_parquet(p, index=False))
+        parquet = self.directory / "results.parquet"
+        first = not parquet.exists()
+        if first:
+            _atomic_write(parquet, lambda p: rows.to_parquet(p, index=False))
+        self._write_csv(rows, new, rewrite=replaced or kept.empty)
+        if not first:
+            _atomic_write(parquet, lambda p: rows.to_parquet(p, index=False))
+        self._rows, self._normalised = rows, True
+
+    def _write_csv(self, rows: pd.DataFrame, new: pd.DataFrame, rewrite: bool) -> None:
+        """results.csv as ``rows``: ``new`` appended as one line where it can be, else written again."""
         csv = self.directory / "results.csv"
         header = self._csv_columns if self._csv_columns is not None else _csv_header(csv)
-        if replaced or kept.empty or not _append_csv_line(csv, new, header):
+        if rewrite or not _append_csv_line(csv, new, header):
             _atomic_write(csv, lambda p: rows.to_csv(p, index=False))
-        self._rows, self._normalised, self._csv_columns = rows, True, list(rows.columns)
+        self._csv_columns = list(rows.columns)
 
     def trajectory(self, run_id: str) -> pd.DataFrame:
         """The stored trajectory of one run."""

@@ -226,8 +226,8 @@ def suite_cases(suite: Suite) -> list[Case]:
 
 
 def _row_case(row: Mapping[str, Any]) -> Case | None:
-    """The case a stored row is a run of, its options in canonical form; None for a row that
-    does not describe one."""
+    """The case a stored row is a run of, with the options of its ``options`` column (the canonical
+    JSON of :func:`options_column`); None for a row that does not describe one."""
     try:
         options, scenario_options = json.loads(row["options"] or "{}"), json.loads(row["scenario_options"] or "{}")
         if not isinstance(options, dict):

@@ -16,8 +16,6 @@ import pytest
 import benchmark.storage as storage
 from benchmark.storage import CorruptResults, ResultsStore, check_folder, csv_state, load_results, normalise
 
-LOADS = 500
-
 
 def _row(run_id: str, **values) -> dict:
     return {"scenario": "s", "solver": "y", "status": "ok", "run_id": run_id, "started_at": "t0", **values}
@@ -30,39 +28,51 @@ def _folder(tmp_path: Path, n: int = 3) -> Path:
     return tmp_path / "f"
 
 
-def _writer(out: Path) -> subprocess.Popen:
-    """``miocp-bench run`` of 20 short runs (logic, open loop, seeds 0..19) into ``out``."""
+RUNS = 20
+LOADS = 500
+PER_RUN = LOADS // (RUNS - 1) + 1
+"""Loads between two runs' starts: the last run starts after all LOADS loads."""
+
+
+def _writer(out: Path, flags: Path) -> subprocess.Popen:
+    """``miocp-bench run`` of RUNS short runs into ``out``, run k waiting for the file ``flags/k``."""
     exe = Path(sys.executable).with_name("miocp-bench")
     cmd = [str(exe)] if exe.exists() else [sys.executable, "-m", "benchmark.cli"]
-    args = ["run", "--scenario", "nsb_encounter", "--solver", "logic", "--mode", "open_loop"]
-    args += ["--repetitions", "20", "--out", str(out), "--no-report", "--quiet"]
+    args = ["run", "--scenario", "nsb_encounter", "--mode", "open_loop", "--out", str(out), "--no-report", "--quiet"]
+    for k in range(RUNS):
+        args += ["--solver", f"plugins_for_tests:WaitingSolver[flag={flags / str(k)}]"]
     tests = str(Path(__file__).parent)
     env = {**os.environ, "PYTHONPATH": os.pathsep.join(filter(None, [tests, os.environ.get("PYTHONPATH")]))}
     return subprocess.Popen([*cmd, *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
 
 
 def test_a_reader_loop_during_a_live_run_never_reports_damage(tmp_path):
-    """500 loads (load_results and check_folder in turn) while a 20-run suite appends: none calls
-    the folder damaged, and the rows seen only grow."""
-    out = tmp_path / "out"
-    proc = _writer(out)
-    loads, during, seen, failures = 0, 0, [], []
-    deadline = time.monotonic() + 600
+    """LOADS loads of a folder with rows (load_results and check_folder in turn) while a suite of
+    RUNS runs appends to it, the runs started one by one as the loads go on so that every load
+    happens during the live run: none calls the folder damaged, and the rows seen only grow."""
+    out, flags = tmp_path / "out", tmp_path / "flags"
+    flags.mkdir()
+    proc = _writer(out, flags)
+    loads, during, seen, failures, started = 0, 0, [], [], 0
+    deadline = time.monotonic() + 900
     try:
         while (proc.poll() is None or loads < LOADS) and time.monotonic() < deadline:
             live = proc.poll() is None
             if not live and not (out / "results.parquet").exists():
                 break  # the writer failed: said below
+            if started < RUNS and loads >= started * PER_RUN:
+                (flags / str(started)).touch()  # the next run may finish
+                started += 1
             try:
-                rows = load_results(out) if loads % 2 else check_folder(out)
+                rows = load_results(out) if len(seen) % 2 else check_folder(out)
             except FileNotFoundError:  # no row yet
                 continue
             except CorruptResults as exc:
                 failures.append(str(exc))
                 continue
-            loads += 1
-            during += live
             if len(rows):
+                loads += 1
+                during += live
                 seen.append(len(rows))
     finally:
         if proc.poll() is None:
@@ -70,9 +80,9 @@ def test_a_reader_loop_during_a_live_run_never_reports_damage(tmp_path):
         stdout, stderr = proc.communicate()
     assert proc.returncode == 0, stderr
     assert not failures, failures[:3]
-    assert loads >= LOADS and during >= 20, (loads, during)
-    assert seen == sorted(seen) and seen[-1] == 20
-    assert len(check_folder(out)) == 20 and csv_state(out, check_folder(out)) == "same"
+    assert during >= LOADS, (loads, during)
+    assert seen == sorted(seen) and seen[-1] == RUNS and len(set(seen)) == RUNS
+    assert len(check_folder(out)) == RUNS and csv_state(out, check_folder(out)) == "same"
 
 
 def test_the_csv_one_run_ahead_is_the_publication_in_progress_not_damage(tmp_path):

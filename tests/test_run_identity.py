@@ -226,7 +226,7 @@ def test_the_cli_refuses_a_folder_over_the_row_limit_in_one_line(stored_b, tmp_p
     folder, _, _ = stored_b
     pq.write_table(pa.table({"x": pa.array([1] * (storage.MAX_ROWS + 1), pa.int8())}), folder / "results.parquet")
     before = _hashes(tmp_path)
-    for args in (["report", str(folder)], ["run", "--resume", str(folder)]):
+    for args in (["report", str(folder)], ["run", *QUICK, "--solver", "logic", "--resume", str(folder)]):
         proc = run_cli(*args)
         assert proc.returncode == 2 and "MAX_ROWS" in proc.stderr and proc.stderr.count("\n") == 1, proc.stderr
     assert _hashes(tmp_path) == before

@@ -194,8 +194,8 @@ def normalise(rows: pd.DataFrame) -> pd.DataFrame:
 
 
 MAX_ROWS = 1_000_000
-"""Most rows a results.parquet may hold (read from its footer first): ten plans at the case limit,
-about 1 GB once read (1 kB a row); a few MB of Parquet can declare tens of millions of rows."""
+"""Most rows a results.parquet may hold, counted in its footer first: ten plans at the case limit,
+about 1 GB once normalised (1.1 kB a row, measured); a few MB of Parquet can declare 40 M rows."""
 
 
 def _read_rows(path: Path) -> pd.DataFrame:

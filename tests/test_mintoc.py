@@ -196,7 +196,7 @@ def test_every_mintoc_scenario_is_registered_with_its_family():
 def test_bad_input_names_the_field():
     with pytest.raises(ProblemError, match="n_intervals"):
         formulations.build("fuller", n_intervals=0)
-    with pytest.raises(ProblemError, match="stage_cost"):
+    with pytest.raises(ProblemError, match="k2: nan is not a finite number"):
         formulations.build("double_tank", k2=float("nan"))
     with pytest.raises(ProblemError, match="integrator"):
         formulations.build("egerstedt", integrator="rk45")

@@ -276,3 +276,20 @@ def test_the_warm_up_pays_the_race_a_closed_loop_pays():
     assert fatrop is not None, compiled.nlp_choice
     warm = [int(i) for i in fatrop.group(1).split("+")[1:]]
     assert max(warm) > 15 + 1  # a warm solve stopped at cold_race_iter = 15, then raced
+
+
+def test_a_warm_up_fatrop_never_returns_from_is_stopped_and_ipopt_runs_the_loop(monkeypatch):
+    """The geared vehicle's drift (a square root of the speed) is NaN below standstill; braking
+    in the warm-up drives fatrop's iterates there, and fatrop's inertia correction then never ends.
+    The warm-up runs in a child process and is stopped at its limit; Ipopt (which backtracks from
+    NaN) is chosen and runs the closed loop until the plant itself turns NaN."""
+    from plugins_for_tests import geared_vehicle
+    from solvers.mpc import fast_mpc
+
+    monkeypatch.setattr(fast_mpc, "WARMUP_LIMIT_S", 5.0)
+    problem = geared_vehicle()
+    compiled = solvers.create("sur", jit=False).compile(problem)
+    assert compiled.nlp_solver == "ipopt"
+    assert compiled.nlp_choice.startswith("ipopt: the warm-up gave no answer within 5 s (stopped); fatrop has no")
+    first = compiled.solve(problem.x0, 0.0, problem.p_default)
+    assert first.status == "ok" and first.extra["nlp"] == "ipopt"

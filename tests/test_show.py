@@ -4,6 +4,7 @@ availability, as a user reads them before writing a suite."""
 from __future__ import annotations
 
 from benchmark.show import describe_scenario, describe_solver
+from solvers.mpc import fast_mpc
 from tests_helpers import assert_usage_error, run_cli
 
 
@@ -57,9 +58,15 @@ def test_show_in_the_cli_and_its_errors():
     assert_usage_error(run_cli("show", "egerstedt[n_intervals=x]"), ["n_intervals: 'x' is not a valid int"])
 
 
-def test_show_says_which_mode_a_vanishing_constraint_belongs_to():
+def test_show_says_which_mode_a_vanishing_constraint_belongs_to(monkeypatch):
+    # the geared vehicle's drift is NaN below standstill, where fatrop never returns: sur's warm-up
+    # is stopped at its limit (shortened here) and Ipopt named, the description still complete
+    monkeypatch.setattr(fast_mpc, "WARMUP_LIMIT_S", 5.0)
     lines = describe_scenario("plugins_for_tests:geared_vehicle").splitlines()
     row = next(ln for ln in lines if ln.strip().startswith("gear1_top_speed"))
     assert row.split() == "gear1_top_speed hard path, mode gear1 1 row g(x, u, p, t) >= 0 while gear1 is on".split()
-    proc = run_cli("show", "plugins_for_tests:geared_vehicle[gear1_top_mps=2]")
-    assert proc.returncode == 0 and "hard path, mode gear1" in proc.stdout, proc.stderr
+    assert "nlp = ipopt; ipopt: the warm-up gave no answer within 5 s (stopped)" in lines[-1]
+    proc = run_cli("show", "vehicle_gears")
+    assert proc.returncode == 0, proc.stderr
+    row = next(ln for ln in proc.stdout.splitlines() if ln.strip().startswith("gear1_speed"))
+    assert "hard path, mode gear1" in row and "while gear1 is on" in row

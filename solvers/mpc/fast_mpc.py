@@ -48,7 +48,8 @@ from formulations.shapes import lift_numbers, share_shapes
 from ..base import SolverError
 from ..transcription import jit as jit_c
 from ..transcription.nlp import NlpResult, RelaxedNlp
-from .nlp_choice import Trial, choose_warm_start, clearly_fatrop, decide, run_trial
+from .isolation import run_isolated
+from .nlp_choice import WARMUP_LIMIT_S, Trial, choose_warm_start, clearly_fatrop, decide, run_trial
 from .parallel import PartPool, solve_parts
 from .result import MpcResult
 from .settings import SEVERITY, NlpSettings, better, solver_options
@@ -76,8 +77,7 @@ class WarmStartedNlp:
         if settings.cold_start == "rollout" or settings.warm_start in ("auto", "simulate"):
             self.nlp.build_rollout()  # here, not in the first sample
         if settings.solver == "auto":
-            solver, self.choice = self._choose(settings)
-            settings = replace(settings, solver=solver)
+            settings = self._choose_isolated(settings)
         auto_warm = settings.warm_start == "auto"
         try:
             self.use_settings(replace(settings, warm_start="shift") if auto_warm else settings)
@@ -91,6 +91,37 @@ class WarmStartedNlp:
         if auto_warm:  # on the chosen solver
             warm_start, self.warm_choice = choose_warm_start(self, settings)
             self.use_settings(replace(settings, warm_start=warm_start))
+
+    def _choose_isolated(self, settings: NlpSettings) -> NlpSettings:
+        """``nlp=auto`` (and ``warm_start=auto`` on the chosen solver) measured in a child process
+        (:func:`~solvers.mpc.isolation.run_isolated`): fatrop never returns where an iterate
+        evaluates to NaN, and a warm-up that does not answer within WARMUP_LIMIT_S picks Ipopt
+        (its warm start then chosen here). ``settings`` with the chosen solver and warm start."""
+
+        def choose() -> tuple[str, str, str | None, str]:
+            solver, choice = self._choose(settings)
+            chosen = replace(settings, solver=solver)
+            if settings.warm_start != "auto":
+                return solver, choice, None, ""
+            try:
+                self.use_settings(replace(chosen, warm_start="shift"))
+            except RuntimeError:  # fatrop's structure detection: reported when the settings are used
+                return solver, choice, None, ""
+            return (solver, choice, *choose_warm_start(self, chosen))
+
+        outcome = run_isolated(choose, WARMUP_LIMIT_S)
+        if outcome.error is not None:
+            raise outcome.error
+        if outcome.ok:
+            solver, self.choice, warm_start, self.warm_choice = outcome.value
+        else:
+            solver, warm_start = "ipopt", None
+            self.choice = (
+                f"ipopt: the warm-up gave {outcome.why}; fatrop has no time limit and does not return "
+                "where an iterate evaluates to NaN"
+            )
+        chosen = replace(settings, solver=solver)
+        return replace(chosen, warm_start=warm_start) if warm_start else chosen
 
     def _choose(self, settings: NlpSettings) -> tuple[str, str]:
         """``nlp=auto``: both solvers' measured warm-ups, then :func:`solvers.mpc.nlp_choice.decide`

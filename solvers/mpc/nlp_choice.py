@@ -74,6 +74,9 @@ WARMUP_SAMPLES = 10
 """Warm-started solves after the cold one."""
 WARMUP_REPEATS = 2
 """Each warm-started solve of the warm-up is timed as the best of this many (same inputs, same result)."""
+WARMUP_LIMIT_S = 60.0
+"""The wall time the warm-up may take (both solvers, both warm starts) before it is stopped and Ipopt
+used: fatrop has no time limit of its own and does not return where an iterate evaluates to NaN."""
 IPOPT_MARGIN = 0.85
 """Ipopt is chosen when its closed-loop estimate is below this fraction of fatrop's, or when
 fatrop's iterations of the cold solve cost more than this fraction of Ipopt's."""

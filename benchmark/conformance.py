@@ -65,7 +65,8 @@ from formulations import ModeGroup, PathConstraint, Problem
 from formulations.errors import MiocpBenchError
 from formulations.integrators import step_function
 from solvers import registry
-from solvers.base import STATUSES, Availability, Capabilities, Compiled, Solution, Solver, SolverError
+from solvers.base import Availability, Capabilities, Compiled, Solution, Solver, SolverError
+from solvers.status import PLANNED, STATUSES
 
 from .metrics import metrics
 from .simulate import _valid_plan, closed_loop, open_loop  # the harness's own rules, so the two cannot drift
@@ -88,8 +89,6 @@ CLOSED_LOOP_STEPS = 4
 """Samples of each closed-loop test."""
 DEFAULT_BUDGET_S = 60.0
 """Default of the ``conformance_budget_s`` fixture (seconds per closed-loop test)."""
-PLANNED = ("ok", "limit")
-"""Statuses that come with a plan; on the (feasible) instances every solve must end in one."""
 SolverRef = str | type[Solver]
 """A registered name, a ``module:Class`` path, or the Solver class itself."""
 

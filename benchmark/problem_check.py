@@ -34,6 +34,7 @@ import numpy as np
 import formulations
 import solvers
 from formulations.problem import Problem
+from solvers.status import PLANNED
 
 from .metrics import metrics
 from .simulate import closed_loop, open_loop
@@ -77,7 +78,6 @@ except ImportError:  # pragma: no cover - exercised where pytest is not installe
 
 CLOSED_LOOP_STEPS = 4
 """Samples of the closed-loop check."""
-PLANNED = ("ok", "limit")
 
 
 def build_spec(spec: str, seed: int | None = None) -> Problem:

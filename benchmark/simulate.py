@@ -22,7 +22,8 @@ import pandas as pd
 from formulations.errors import MiocpBenchError
 from formulations.integrators import NumericCall, step_function
 from formulations.problem import Problem, ProblemError
-from solvers.base import STATUSES, Compiled, Solution
+from solvers.base import Compiled, Solution
+from solvers.status import PLANNED, STATUSES, VERDICTS, worst_status
 
 __all__ = [
     "MODES",
@@ -38,12 +39,6 @@ __all__ = [
 
 MODES = ("closed_loop", "open_loop")
 """How a case runs: closed-loop MPC (:func:`closed_loop`) or one open-loop solve (:func:`open_loop`)."""
-
-SEVERITY = {"ok": 0, "limit": 1, "infeasible": 2, "timeout": 3, "error": 4}
-VERDICTS = ("infeasible", "timeout", "limit")
-"""A solver's statuses for a solve without a plan that are its verdict, not a failure: a step
-without a plan has this status (e.g. ``bnb`` stopped by a limit before any incumbent: ``limit``;
-its search proved there is none: ``infeasible``), open loop and closed loop alike."""
 
 
 class NoPlanError(MiocpBenchError, RuntimeError):
@@ -102,7 +97,7 @@ class Trajectory:
     def n_steps(self) -> int:
         return len(self.step_ms)
 
-    def steps_without_plan(self, planned: tuple[str, ...] = ("ok", "limit")) -> list[tuple[float, str, str]]:
+    def steps_without_plan(self, planned: tuple[str, ...] = PLANNED) -> list[tuple[float, str, str]]:
         """(t_s to the ms, status, message) of every step whose status is not in ``planned`` or
         that gave no plan of its own (the previous one applied)."""
         fell_back = self.fell_back or [False] * self.n_steps
@@ -434,8 +429,3 @@ def open_loop(
         traj.stopped = stopped
         raise PlantStateError(stopped, traj)
     return traj
-
-
-def worst_status(statuses: list[str]) -> str:
-    """The most severe status of a run's steps (ok < limit < infeasible < timeout < error)."""
-    return max(statuses, key=lambda s: SEVERITY.get(s, SEVERITY["error"]), default="ok")

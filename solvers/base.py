@@ -25,8 +25,7 @@ from formulations.problem import Problem
 from formulations.spec import convert
 from formulations.spec import kinds as option_kinds
 
-STATUSES = ("ok", "infeasible", "timeout", "error", "limit")
-"""Allowed values of ``status`` (results contract)."""
+from .status import STATUSES as STATUSES  # re-exported: the one definition is solvers.status
 
 
 class SolverError(MiocpBenchError, ValueError):

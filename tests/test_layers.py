@@ -1,7 +1,7 @@
 """The packages import only downwards, and no two modules import each other.
 
 formulations <- solvers <- benchmark <- reports, with the CLI (``benchmark/cli.py``) on top; inside
-``solvers/``: the interface (``base``, ``options``, ``registry``) <- ``rounding`` (and its public
+``solvers/``: the interface (``status``, ``base``, ``options``, ``registry``) <- ``rounding`` (and its public
 import ``solvers.cia``) and ``transcription`` <- ``mpc`` <- ``backends``. ``tools/`` (documentation
 generators) may import anything; nothing imports it.
 Imports are read from the source (every ``import``, module level or inside a function, except
@@ -19,6 +19,7 @@ ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = ("formulations", "solvers", "benchmark", "reports")
 LAYER = {"formulations": 0, "solvers": 1, "benchmark": 2, "reports": 3, "tools": 5}
 SOLVER_LAYER = {
+    "status": 0,
     "base": 0,
     "options": 0,
     "registry": 0,

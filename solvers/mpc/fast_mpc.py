@@ -46,12 +46,13 @@ from formulations.problem import Problem, ProblemError
 from formulations.shapes import lift_numbers, share_shapes
 
 from ..base import SolverError
+from ..status import severity
 from ..transcription import jit as jit_c
 from ..transcription.nlp import NlpResult, RelaxedNlp
 from .nlp_choice import Trial, choose_warm_start, clearly_fatrop, decide, run_trial
 from .parallel import PartPool, solve_parts
 from .result import MpcResult
-from .settings import SEVERITY, NlpSettings, better, solver_options
+from .settings import NlpSettings, better, solver_options
 from .shared_shape import SharedShapeNlp
 
 
@@ -535,7 +536,7 @@ class MpcNlp:
             x[:, sub.states], w[:, sub.modes], u[:, sub.controls] = res.x, res.w, res.u
             objective += res.objective
             iterations += res.iterations
-            if SEVERITY.get(res.status, 4) > SEVERITY.get(status, 4):
+            if severity(res.status) > severity(status):
                 status = res.status
             if res.status != "ok":
                 messages.append(f"{sub.agent.name}: {res.return_status}")

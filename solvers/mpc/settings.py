@@ -11,6 +11,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..options import DiscretisationOptions, IpoptOptions, TimeLimitOptions
+from ..status import severity
 from ..transcription.jit import jit_mode
 from ..transcription.nlp import NlpResult
 
@@ -20,7 +21,6 @@ COLD_STARTS = ("rollout", "hold")
 WARM_BOUND_PUSH = 1e-8
 """How far (relative and absolute) a warm start is pushed into its bounds: Ipopt's and fatrop's
 defaults (1e-2) would throw away most of an active-set-like warm start."""
-SEVERITY = {"ok": 0, "limit": 1, "infeasible": 2, "timeout": 3, "error": 4}
 
 
 @dataclass(frozen=True)
@@ -127,7 +127,7 @@ def solver_options(settings: NlpSettings, start: str) -> dict:
 def better(a: NlpResult, b: NlpResult) -> bool:
     """True if ``a`` is the better of two solves of one NLP: the less severe status (ok, limit,
     infeasible, timeout, error), then the lower objective."""
-    rank_a, rank_b = SEVERITY.get(a.status, 4), SEVERITY.get(b.status, 4)
+    rank_a, rank_b = severity(a.status), severity(b.status)
     if rank_a != rank_b:
         return rank_a < rank_b
     return bool(np.isfinite(a.objective) and not a.objective >= b.objective)

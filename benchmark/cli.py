@@ -27,6 +27,7 @@ from formulations.problem import ProblemError
 from formulations.registry import ProblemPluginError
 from solvers.base import SolverError
 
+from .contract import SOLVE_COLUMNS
 from .executor import DaskExecutor, LocalExecutor, SchedulerError, run_cases
 from .folder_files import check_file, open_file
 from .inputs import InputError
@@ -394,24 +395,6 @@ def _execute(args: argparse.Namespace, plan: RunPlan, executor, store: ResultsSt
         )
         return 1
     return 1 if report_failed else 0
-
-
-SOLVE_COLUMNS = [
-    "problem",
-    "scenario",
-    "solver",
-    "options",
-    "status",
-    "cost",
-    "relaxed_cost",
-    "gap",
-    "switches",
-    "max_violation",
-    "eta",
-    "solve_s",
-    "compile_s",
-    "error",
-]
 
 
 def _solve_scenario(args: argparse.Namespace) -> tuple[str, dict]:

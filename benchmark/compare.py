@@ -1,6 +1,6 @@
 """Comparison of results rows: performance profiles, summaries, seed statistics, paired tests, regressions.
 
-Everything here reads results rows (the results contract of :mod:`benchmark.storage`) and returns
+Everything here reads results rows (the results contract of :mod:`benchmark.contract`) and returns
 DataFrames, numbers or lines of text; nothing is drawn or written. The unit of comparison is an
 *instance* (one problem, scenario with its options, mode and seed: the ``instance`` column of
 :func:`with_keys`) solved by a *configuration* (a solver with the options that differ from its
@@ -27,6 +27,14 @@ from scipy import stats
 
 from formulations.spec import spec_label
 
+from .contract import (
+    KEY_COLUMNS,
+    RATIO_COLUMNS,
+    RESULT_METRICS,
+    SEED_METRICS,
+    SUMMARY_METRICS,
+    SUMMARY_STATUSES,
+)
 from .tables import scenario_labels
 
 __all__ = [
@@ -46,23 +54,8 @@ __all__ = [
     "anytime_times",
 ]
 
-RESULT_METRICS = (
-    "cost",
-    "switches",
-    "max_violation",
-    "integral_violation",
-    "mean_step_ms",
-    "max_step_ms",
-    "solve_s",
-    "compile_s",
-    "eta",
-)
-"""Columns a results threshold (:func:`parse_threshold`) may name: larger is worse for each."""
 BENCHMARK_METRICS = ("min", "max", "mean", "median")
 """Keys of a pytest-benchmark entry's ``stats`` (seconds) a benchmark threshold may name."""
-STATUSES = ("ok", "limit", "timeout", "infeasible", "error")
-RATIO_COLUMNS = {"time": "solve_s", "cost": "cost"}
-"""The column behind each performance-ratio metric."""
 MIN_TIME_S = 1e-9
 """Solve times are floored here, so that a run timed at 0 s does not divide by zero."""
 MIN_COST_SCALE = 1e-12
@@ -70,10 +63,19 @@ MIN_COST_SCALE = 1e-12
 WIN_TOLERANCE = 1e-9
 """A cost ratio within this of 1 is a win (ties are a win for every tied configuration)."""
 VIRTUAL_BEST = "virtual best"
-KEY_COLUMNS = ("problem", "scenario", "solver", "options", "mode", "seed")
-SEED_METRICS = ("cost", "switches", "max_violation", "mean_step_ms")
-"""What :func:`seed_statistics` summarises; all but ``mean_step_ms`` over ok runs only."""
-SUMMARY_METRICS = ("cost", "switches", "max_violation")
+ANYTIME_COLUMNS = ("first_incumbent_s", "gap_1pct_s")
+"""What a summary gains from the runs' anytime traces (:func:`benchmark.comparison.with_anytime`):
+the median time to a first incumbent and to a gap of :data:`ANYTIME_GAP`."""
+SUMMARY_COLUMNS = (
+    "config",
+    "instances",
+    *SUMMARY_STATUSES,
+    "sgm_solve_s",
+    *(f"{metric}_{stat}" for metric in SUMMARY_METRICS for stat in ("median", "iqr")),
+    "wins",
+    *ANYTIME_COLUMNS,
+)
+"""The columns of :func:`summary` (with :data:`ANYTIME_COLUMNS` where there are traces), in the order of its tables."""
 
 
 # --------------------------------------------------------------------------- keys
@@ -257,7 +259,7 @@ def _virtual_best(keyed: pd.DataFrame, shift_s: float) -> dict[str, Any]:
     return {
         "config": VIRTUAL_BEST,
         "instances": int(keyed["instance"].nunique()),
-        **{status: int(ok["instance"].nunique()) if status == "ok" else 0 for status in STATUSES},
+        **{status: int(ok["instance"].nunique()) if status == "ok" else 0 for status in SUMMARY_STATUSES},
         "sgm_solve_s": shifted_geometric_mean(fastest.to_numpy(), shift_s),
         **_metric_stats(cheapest),
         "wins": math.nan,
@@ -271,7 +273,7 @@ def summary(rows: pd.DataFrame, shift_s: float = 1.0) -> pd.DataFrame:
     (instances where its cost ratio is 1 within :data:`WIN_TOLERANCE`; ties win for each).
     ``attrs["shift_s"]`` records the shift, which the time column depends on."""
     keyed = _keyed(rows)
-    _require(rows, ("cost", "switches", "max_violation", "solve_s"), "summary")
+    _require(rows, (*SUMMARY_METRICS, RATIO_COLUMNS["time"]), "summary")
     cost_ratios = performance_ratios(rows, "cost")
     records = []
     for config, runs in keyed.groupby("config", sort=True):
@@ -280,7 +282,7 @@ def summary(rows: pd.DataFrame, shift_s: float = 1.0) -> pd.DataFrame:
             {
                 "config": config,
                 "instances": int(runs["instance"].nunique()),
-                **{s: int((status == s).sum()) for s in STATUSES},
+                **{s: int((status == s).sum()) for s in SUMMARY_STATUSES},
                 "sgm_solve_s": shifted_geometric_mean(_floats(runs["solve_s"]), shift_s),
                 **_metric_stats(runs[runs["_ok"]]),
                 "wins": float((cost_ratios[config] <= 1.0 + WIN_TOLERANCE).sum()),

@@ -42,13 +42,6 @@ __all__ = [
     "write_tables",
 ]
 
-SUMMARY_COLUMNS = (
-    "config", "instances", "ok", "limit", "timeout", "infeasible", "error", "sgm_solve_s",
-    "cost_median", "cost_iqr", "switches_median", "switches_iqr", "max_violation_median", "max_violation_iqr", "wins",
-    "first_incumbent_s", "gap_1pct_s",
-)  # fmt: skip
-"""The summary's columns, in the order of its tables."""
-
 
 class CompareError(MiocpBenchError, ValueError):
     """A folder or file ``compare`` refuses (not a results folder, damaged, mismatched inputs)."""
@@ -148,12 +141,12 @@ def with_anytime(summary: pd.DataFrame, rows: pd.DataFrame, traces: dict[str, li
     if not traces:
         return summary
     times = [(run_id, *compare.anytime_times(trace)) for run_id, trace in traces.items()]
-    anytime = pd.DataFrame(times, columns=["run_id", "first_incumbent_s", "gap_1pct_s"])
+    anytime = pd.DataFrame(times, columns=["run_id", *compare.ANYTIME_COLUMNS])
     keyed = compare.with_keys(rows)
     medians = (
         keyed[["run_id", "config"]]
         .merge(anytime, on="run_id")
-        .groupby("config")[["first_incumbent_s", "gap_1pct_s"]]
+        .groupby("config")[list(compare.ANYTIME_COLUMNS)]
         .median()
     )
     merged = summary.merge(medians, left_on="config", right_index=True, how="left")
@@ -295,7 +288,7 @@ def _grid(frame: pd.DataFrame, columns: Sequence[str]) -> tuple[list[str], list[
 
 def summary_markdown(result: Comparison) -> str:
     """The summary table as Markdown (the shift of the geometric mean in a line under it)."""
-    columns, cells = _grid(result.summary, SUMMARY_COLUMNS)
+    columns, cells = _grid(result.summary, compare.SUMMARY_COLUMNS)
     escaped = [[c.replace("|", "\\|") for c in row] for row in cells]
     shift = result.summary.attrs.get("shift_s", float("nan"))
     return markdown_grid(columns, escaped) + f"\n\nsgm_solve_s: shifted geometric mean of solve_s, shift {shift:g} s."
@@ -311,7 +304,7 @@ def write_tables(result: Comparison, out: str | Path, command: str = "") -> list
         "profiles.csv": result.profiles.to_csv(index=False),
         "summary.csv": result.summary.to_csv(index=False),
         "summary.md": summary_markdown(result) + "\n",
-        "summary.tex": latex_grid(*_grid(result.summary, SUMMARY_COLUMNS)) + "\n",
+        "summary.tex": latex_grid(*_grid(result.summary, compare.SUMMARY_COLUMNS)) + "\n",
         "seeds.csv": result.seeds.to_csv(index=False),
     }
     if result.paired is not None:

@@ -44,6 +44,7 @@ from formulations.spec import options_json
 from solvers.backends.sur import WORKERS_ENV
 from solvers.base import NOTICE_ENV, available_cores
 
+from .contract import IDENTITY_COLUMNS
 from .forkserver import Forked, ForkServer, ForkServerError
 from .runner import Case, base_row, run_case
 from .storage import ResultsStore
@@ -313,10 +314,6 @@ def checked_result(case: Case, result: object) -> RunResult:
     )
 
 
-IDENTITY_COLUMNS = ("run_id", "scenario", "solver", "mode", "seed")
-"""The columns of a row that say which case it is a run of; they must be its case's."""
-
-
 def _same(value: object, expected: object) -> bool:
     try:
         return type(value) is type(expected) and bool(value == expected)
@@ -326,15 +323,15 @@ def _same(value: object, expected: object) -> bool:
 
 def checked_row(result: RunResult) -> RunResult:
     """``result`` if its row is a row of its case, from whichever executor (a worker's row file, a
-    Dask result): a dict with every column :func:`~benchmark.runner.base_row` writes and a status
-    of the contract, its run id, scenario, solver, mode and seed those of the case, its trajectory
-    a DataFrame or None. Otherwise an error row of the case saying what was wrong, and nothing of
+    Dask result): a dict with every column of the contract (as :func:`~benchmark.runner.base_row`
+    writes them) and one of its statuses, its run id, scenario, solver, mode and seed those of the
+    case, its trajectory a DataFrame or None. Otherwise an error row of the case saying what was wrong, and nothing of
     the result is stored: a row carrying another case's run id cannot replace that case's row."""
     case, row = result.case, result.row
     if not isinstance(row, dict):
         return _error_result(case, f"the run returned a {type(row).__name__} as its row; nothing of it was stored")
     expected = base_row(case)
-    missing = [c for c in [*expected, "status"] if c not in row]
+    missing = [c for c in expected if c not in row]
     wrong = [c for c in IDENTITY_COLUMNS if c not in missing and not _same(row[c], expected[c])]
     if missing:
         why = f"has no column {', '.join(missing)}"

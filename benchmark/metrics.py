@@ -1,4 +1,5 @@
-"""Metrics of a trajectory, named as the results contract names them (docs/concepts.md).
+"""Metrics of a trajectory, named as the results contract names them (:mod:`benchmark.contract`:
+a name outside it is refused when the runner sets it on its :class:`~benchmark.contract.ResultRow`).
 
 Everything is evaluated with the problem's own functions and the ground-truth parameters:
 
@@ -150,7 +151,7 @@ def _integral(problem: Problem, traj: Trajectory, path: np.ndarray, dt: float) -
 
 
 def metrics(problem: Problem, traj: Trajectory) -> dict:
-    """The metric columns of one results row."""
+    """The metric columns of one results row (columns of :class:`~benchmark.contract.ResultRow`)."""
     values = _constraint_values(problem, traj)
     path, labels, terminal, terminal_labels = violations(problem, traj, values)
     max_violation, worst_constraint = worst(path, labels, terminal, terminal_labels)

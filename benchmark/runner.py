@@ -32,6 +32,7 @@ from formulations.registry import ProblemPluginError
 from formulations.spec import option_text, options_json, spec_label
 from solvers.registry import PluginError
 
+from .contract import ResultRow
 from .inputs import MAX_NAME_CHARS
 from .metrics import metrics
 from .simulate import MODES, NoPlanError, PlantStateError, Trajectory, closed_loop, open_loop, worst_status
@@ -272,22 +273,25 @@ def _family(scenario: str) -> str:
         return ""
 
 
+def new_row(case: Case) -> ResultRow:
+    """A case's row before (or without) any result: its identifying columns set, the others missing."""
+    return ResultRow(
+        problem=_family(case.scenario),
+        scenario=case.scenario,
+        scenario_options=options_json(case.scenario_options),
+        solver=case.solver,
+        options=options_column(case.solver, case.options),
+        mode=case.mode,
+        seed=case.seed,
+        version=package_version(),
+        started_at=datetime.now(UTC).isoformat(timespec="seconds"),
+        run_id=case.run_id,
+    )
+
+
 def base_row(case: Case) -> dict:
-    """The identifying columns of a case's row, before (or without) any result."""
-    return {
-        "problem": _family(case.scenario),
-        "scenario": case.scenario,
-        "scenario_options": options_json(case.scenario_options),
-        "problem_fingerprint": "",
-        "solver": case.solver,
-        "options": options_column(case.solver, case.options),
-        "mode": case.mode,
-        "seed": case.seed,
-        "version": package_version(),
-        "started_at": datetime.now(UTC).isoformat(timespec="seconds"),
-        "run_id": case.run_id,
-        "error": "",
-    }
+    """:func:`new_row` as the dict a store appends (every column of the contract)."""
+    return new_row(case).to_dict()
 
 
 def seed_everything(solver: solvers.Solver, seed: int) -> None:
@@ -299,27 +303,28 @@ def seed_everything(solver: solvers.Solver, seed: int) -> None:
     np.random.seed(seed % 2**32)
 
 
-def _record(row: dict, problem: Problem, traj: Trajectory) -> pd.DataFrame:
+def _record(row: ResultRow, problem: Problem, traj: Trajectory) -> pd.DataFrame:
     """The run's metrics, status (the worst of its steps) and first failed step into ``row``;
     returns its trajectory as a frame."""
     row.update(metrics(problem, traj))
-    row["status"] = worst_status(traj.step_status)
+    row.status = worst_status(traj.step_status)
     failed = [(t, s, m) for t, s, m in zip(traj.t_s, traj.step_status, traj.step_message) if s != "ok"]
     if failed:
         t, s, m = failed[0]
-        row["error"] = f"{len(failed)} of {traj.n_steps} steps not ok; first at t = {t:.2f} s: {s} {m}".strip()
+        row.error = f"{len(failed)} of {traj.n_steps} steps not ok; first at t = {t:.2f} s: {s} {m}".strip()
     return traj.to_frame(problem)
 
 
 def run_case(case: Case, problem: Problem | None = None) -> tuple[dict, pd.DataFrame | None]:
     """Run one case in this process; always returns a row (status error with the message if
-    anything failed). The harness calls it inside a worker process (:mod:`benchmark.executor`)."""
-    row = base_row(case)
+    anything failed), every column of the contract (:class:`~benchmark.contract.ResultRow`). The
+    harness calls it inside a worker process (:mod:`benchmark.executor`)."""
+    row = new_row(case)
     frame = None
     try:
         problem = problem or build_problem(case)
-        row["problem"] = problem.name
-        row["problem_fingerprint"] = problem_fingerprint(problem)
+        row.problem = problem.name
+        row.problem_fingerprint = problem_fingerprint(problem)
         availability = solvers.availability(case.solver)  # PluginError if it fails to load or available() raises
         if not availability:
             raise solvers.SolverError(f"{case.solver} is unavailable here: {availability.value}")
@@ -328,23 +333,23 @@ def run_case(case: Case, problem: Problem | None = None) -> tuple[dict, pd.DataF
             raise solvers.SolverError(f"{case.solver} does not run {case.mode.replace('_', ' ')} (its capabilities)")
         if problem.free_end_time is not None and not solver.capabilities.free_end_time:
             raise solvers.SolverError(f"{case.solver} does not optimise a free end time (its capabilities)")
-        row["options"] = solver.options_json()
+        row.options = solver.options_json()
         seed_everything(solver, case.seed)
         start = time.perf_counter()
         compiled = solver.compile(problem)
-        compile_s = row["compile_s"] = time.perf_counter() - start
+        compile_s = row.compile_s = time.perf_counter() - start
         try:
             traj = (closed_loop if case.mode == "closed_loop" else open_loop)(problem, compiled, compile_s=compile_s)
         except PlantStateError as exc:  # stopped: the steps before are the run's
             frame = _record(row, problem, exc.trajectory)
-            row["status"] = "error"
-            row["error"] = "; ".join(filter(None, [str(exc), row["error"]]))
+            row.status = "error"
+            row.error = "; ".join(filter(None, [str(exc), row.error]))
         else:
             frame = _record(row, problem, traj)
     except NoPlanError as exc:  # e.g. infeasible or timed out on the first step: the solver's verdict
-        row["status"] = exc.status
-        row["error"] = str(exc)
+        row.status = exc.status
+        row.error = str(exc)
     except Exception as exc:  # noqa: BLE001 - every failure becomes a visible row
-        row["status"] = "error"
-        row["error"] = f"{type(exc).__name__}: {exc}"
-    return row, frame
+        row.status = "error"
+        row.error = f"{type(exc).__name__}: {exc}"
+    return row.to_dict(), frame

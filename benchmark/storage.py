@@ -6,6 +6,7 @@ finished. One writer at a time holds the folder's lock (:mod:`benchmark.lock`). 
 results folder::
 
     results.parquet, results.csv     all rows, columns in RESULT_COLUMNS order, dtypes COLUMN_DTYPES
+                                     (the results contract: :mod:`benchmark.contract`)
     trajectories/<run_id>.parquet    per-sample trajectory of each run (TRAJECTORY_COLUMNS at least)
     plan.json, metadata.json         what the run was to do, and every invocation into the folder
     .lock                            held by the writer (benchmark.lock)
@@ -25,6 +26,16 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from .contract import (
+    COLUMN_DTYPES,
+    EXTRA_COLUMNS,
+    FLOAT_COLUMNS,
+    INTEGER_COLUMNS,
+    LATER_COLUMNS,
+    RESULT_COLUMNS,
+    TEXT_COLUMNS,
+    TRAJECTORY_COLUMNS,
+)
 from .folder_files import TEMP_SUFFIX, CorruptResults, odd_entry, open_file, opened, remove_file, write_atomic
 from .inputs import InputError, check_file_name, inside, loads_json, read_text
 from .lock import FolderLock
@@ -42,71 +53,6 @@ __all__ = [
     "inspect_folder",
     "normalise",
 ]
-
-RESULT_COLUMNS = [
-    "problem",
-    "scenario",
-    "scenario_options",
-    "problem_fingerprint",
-    "solver",
-    "options",
-    "mode",
-    "status",
-    "cost",
-    "relaxed_cost",
-    "gap",
-    "switches",
-    "switches_per_agent",
-    "max_violation",
-    "worst_constraint",
-    "mode_violations",
-    "integral_violation",
-    "min_distance",
-    "eta",
-    "mean_step_ms",
-    "median_step_ms",
-    "max_step_ms",
-    "solve_s",
-    "compile_s",
-    "n_steps",
-    "seed",
-    "version",
-    "started_at",
-    "error",
-]
-"""The results contract: these names are public API (docs/concepts.md, "The results contract"); readers rely on them."""
-LATER_COLUMNS = ("mode_violations", "median_step_ms", "problem_fingerprint")
-"""Contract columns added after a folder's first rows could have been written (``mode_violations``
-in 0.3.0, then ``median_step_ms`` and ``problem_fingerprint``): a folder written before has none,
-and reads (and resumes) with them missing, i.e. empty in its old rows."""
-EXTRA_COLUMNS = ["run_id"]
-"""Columns beyond the contract that the harness writes (``run_id`` identifies a case for --resume)."""
-INTEGER_COLUMNS = ("switches", "mode_violations", "n_steps", "seed")
-"""Nullable integers (pandas ``Int64``): a row without a value (a timeout) leaves the others integers."""
-FLOAT_COLUMNS = (
-    "cost",
-    "relaxed_cost",
-    "gap",
-    "max_violation",
-    "integral_violation",
-    "min_distance",
-    "eta",
-    "mean_step_ms",
-    "median_step_ms",
-    "max_step_ms",
-    "solve_s",
-    "compile_s",
-)
-TEXT_COLUMNS = tuple(c for c in RESULT_COLUMNS + EXTRA_COLUMNS if c not in INTEGER_COLUMNS + FLOAT_COLUMNS)
-"""Strings, ``""`` where there is none."""
-COLUMN_DTYPES = {
-    **{c: "Int64" for c in INTEGER_COLUMNS},
-    **{c: "float64" for c in FLOAT_COLUMNS},
-    **{c: "object" for c in TEXT_COLUMNS},
-}
-"""The dtype of every column, fixed across appends."""
-TRAJECTORY_COLUMNS = ("t_s", "step_ms", "step_status")
-"""Columns every stored trajectory has (besides one per state, mode, control and output)."""
 
 
 def json_default(value):

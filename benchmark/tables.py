@@ -10,22 +10,7 @@ import pandas as pd
 
 from formulations.spec import spec_label
 
-TABLE_COLUMNS = [
-    "scenario",
-    "solver",
-    "options",
-    "status",
-    "cost",
-    "switches",
-    "switches_per_agent",
-    "max_violation",
-    "worst_constraint",
-    "integral_violation",
-    "min_distance",
-    "mean_step_ms",
-    "median_step_ms",
-    "max_step_ms",
-]
+from .contract import TABLE_COLUMNS
 
 
 def _cell(value) -> str:

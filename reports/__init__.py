@@ -29,6 +29,7 @@ import jinja2
 import pandas as pd
 
 from benchmark import problem_changes
+from benchmark.contract import SECTION_COLUMNS
 from benchmark.folder_files import check_file
 from benchmark.storage import atomic_write_text, load_results
 from benchmark.tables import scenario_labels
@@ -284,7 +285,7 @@ def _closed_loop(runs: list[Run]) -> list[Block]:
 def _fill_problem(results: pd.DataFrame) -> pd.DataFrame:
     """Rows whose scenario failed to build have no problem name: take it from the scenario's other rows."""
     results = results.copy()
-    for column in ("problem", "scenario", "mode"):
+    for column in SECTION_COLUMNS:
         results[column] = results[column].astype(object).where(results[column].notna(), "").astype(str)
     results["scenario_label"] = scenario_labels(results)
     known = results[results["problem"] != ""].groupby("scenario")["problem"].first()

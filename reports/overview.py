@@ -25,10 +25,8 @@ from .tables import write_table
 
 __all__ = ["Overview", "overview"]
 
-COLUMNS = (
-    "config", "instances", "ok", "limit", "timeout", "infeasible", "error", "sgm_solve_s",
-    "cost_median", "switches_median", "max_violation_median", "wins", "first_incumbent_s", "gap_1pct_s",
-)  # fmt: skip
+COLUMNS = tuple(c for c in compare.SUMMARY_COLUMNS if not c.endswith("_iqr"))
+"""The summary's columns the page shows (its medians without their IQRs)."""
 HELP = {
     "config": "solver with the options that differ from its defaults",
     "instances": "distinct (problem, scenario, mode, seed) it ran",

@@ -19,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
+from benchmark.contract import BENCHMARK_COLUMNS
 from benchmark.storage import atomic_write_text
 from formulations.errors import MiocpBenchError
 
@@ -26,7 +27,8 @@ from .svg import label, new_figure, styled, to_svg
 
 STATS_MS = ("mean", "min", "max", "stddev", "median")
 """pytest-benchmark's statistics in seconds, shown in milliseconds."""
-EXTRA_FIRST = ("status", "cost", "switches", "max_violation")
+EXTRA_FIRST = BENCHMARK_COLUMNS
+"""``extra_info`` keys shown first, as quality columns: the results columns a benchmark records."""
 
 
 class ReportError(MiocpBenchError, ValueError):

@@ -13,76 +13,20 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
+from benchmark import contract
+from benchmark.contract import HIGHER_IS_BETTER, LOWER_IS_BETTER
+
 from .runs import options_text
 
-LOWER_IS_BETTER = (
-    "cost",
-    "gap",
-    "eta",
-    "switches",
-    "max_violation",
-    "mode_violations",
-    "integral_violation",
-    "mean_step_ms",
-    "max_step_ms",
-    "compile_s",
-)
-HIGHER_IS_BETTER = ("min_distance",)
-ALWAYS = (
-    "solver",
-    "options",
-    "status",
-    "cost",
-    "switches",
-    "switches_per_agent",
-    "max_violation",
-    "integral_violation",
-    "min_distance",
-    "mean_step_ms",
-    "max_step_ms",
-)
+ORDER = contract.REPORT_COLUMNS
+"""The columns a section's table can show, in its order."""
+ALWAYS = contract.REPORT_ALWAYS
 """Columns of every summary table; the others appear when a run has a value."""
-OPTIONAL = ("relaxed_cost", "gap", "eta", "mode_violations", "compile_s", "n_steps", "seed", "error")
-ORDER = (
-    "solver",
-    "options",
-    "seed",
-    "status",
-    "cost",
-    "relaxed_cost",
-    "gap",
-    "eta",
-    "switches",
-    "switches_per_agent",
-    "max_violation",
-    "mode_violations",
-    "integral_violation",
-    "min_distance",
-    "mean_step_ms",
-    "max_step_ms",
-    "compile_s",
-    "n_steps",
-    "error",
-)
-INTEGER = ("switches", "mode_violations", "n_steps", "seed")
-TEXT = ("solver", "options", "status", "switches_per_agent", "error")
-HELP = {
-    "cost": "eq. (10) over the run (closed loop) or the OCP objective of the applied plan (open loop)",
-    "relaxed_cost": "objective of the relaxed problem: a lower bound where the solver has one",
-    "gap": "(cost - relaxed_cost) / |cost|",
-    "eta": "largest rounding error of the run (integral approximation)",
-    "switches": "changes of the applied mode, all groups",
-    "switches_per_agent": "switches per mode group",
-    "max_violation": "largest path-constraint violation (NSB: metres inside the safe distance)",
-    "mode_violations": "times the applied plan breaks the problem's mode rules (dwell times, transitions, ...)",
-    "integral_violation": "integral of the violation over time (NSB: metre-seconds)",
-    "min_distance": "smallest distance to an obstacle (m); best = largest",
-    "mean_step_ms": "mean wall-clock time of one sampling instant (ms)",
-    "max_step_ms": "largest wall-clock time of one sampling instant (ms)",
-    "compile_s": "time to build the solver's model once (s)",
-    "n_steps": "number of solves",
-    "error": "why the run or some of its steps failed",
-}
+OPTIONAL = tuple(c for c in ORDER if c not in ALWAYS)
+INTEGER = tuple(c for c in ORDER if contract.column(c).kind == contract.INTEGER)
+TEXT = tuple(c for c in ORDER if contract.column(c).kind == contract.TEXT)
+HELP = {c: contract.column(c).brief for c in ORDER if contract.column(c).brief}
+"""A column's help in the table header (the contract's ``brief``)."""
 
 
 @dataclass(frozen=True)

@@ -51,7 +51,9 @@ def test_the_row_declares_each_column_with_the_python_type_of_its_kind():
         assert f.type == python_type[f.metadata["kind"]], f.name
         assert f.metadata["better"] in ("", "lower", "higher"), f.name
     assert contract.RESULT_COLUMNS + contract.EXTRA_COLUMNS == [c.name for c in contract.COLUMNS]  # extras last
-    assert set(contract.LATER_COLUMNS) == {"mode_violations", "median_step_ms", "problem_fingerprint"}
+    assert {"mode_violations", "median_step_ms", "problem_fingerprint"} <= set(
+        contract.LATER_COLUMNS
+    )  # old folders read
 
 
 def test_a_row_has_every_column_in_contract_order_and_normalises_to_the_contract_dtypes():
@@ -65,8 +67,8 @@ def test_a_row_has_every_column_in_contract_order_and_normalises_to_the_contract
 
 def test_a_row_refuses_a_name_outside_the_contract_and_sets_nothing():
     row = ResultRow()
-    with pytest.raises(ValueError, match="not columns of the results contract: p90_step_ms"):
-        row.update({"cost": 1.0, "p90_step_ms": 2.0})
+    with pytest.raises(ValueError, match="not columns of the results contract: no_such_ms"):
+        row.update({"cost": 1.0, "no_such_ms": 2.0})
     assert math.isnan(row.cost)
     with pytest.raises(ValueError, match="costs"):
         ResultRow.from_mapping({"costs": 1.0})

@@ -43,6 +43,21 @@ __all__ = [
     "worst_status",
     "column",
     "select",
+    "LOWER_IS_BETTER",
+    "HIGHER_IS_BETTER",
+    "TABLE_COLUMNS",
+    "SOLVE_COLUMNS",
+    "IDENTITY_COLUMNS",
+    "KEY_COLUMNS",
+    "RATIO_COLUMNS",
+    "RESULT_METRICS",
+    "SEED_METRICS",
+    "SUMMARY_METRICS",
+    "SUMMARY_STATUSES",
+    "REPORT_COLUMNS",
+    "REPORT_ALWAYS",
+    "SECTION_COLUMNS",
+    "BENCHMARK_COLUMNS",
 ]
 
 INTEGER, FLOAT, TEXT = "Int64", "float64", "text"
@@ -309,7 +324,9 @@ TEXT_COLUMNS = _of(TEXT)
 COLUMN_DTYPES = {name: BY_NAME[name].dtype for name in INTEGER_COLUMNS + FLOAT_COLUMNS + TEXT_COLUMNS}
 """The dtype of every column, fixed across appends."""
 LOWER_IS_BETTER = tuple(c.name for c in COLUMNS if c.better == "lower")
+"""Columns where the smaller value is the better one (a report marks the best of its ok runs)."""
 HIGHER_IS_BETTER = tuple(c.name for c in COLUMNS if c.better == "higher")
+"""Columns where the larger value is the better one (``min_distance``: more clearance)."""
 
 TRAJECTORY = (
     Column("t_s", FLOAT, "s", "the sample time"),

@@ -10,7 +10,6 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import enum
-import json
 import os
 import sys
 from abc import ABC, abstractmethod
@@ -22,7 +21,7 @@ import numpy as np
 
 from formulations.errors import MiocpBenchError
 from formulations.problem import Problem
-from formulations.spec import convert
+from formulations.spec import convert, options_json
 from formulations.spec import kinds as option_kinds
 
 STATUSES = ("ok", "infeasible", "timeout", "error", "limit")
@@ -131,10 +130,17 @@ class Solver(ABC):
     """What to install when ``available()`` says a package is missing (``show`` prints it)."""
 
     def __init__(self, **options: Any):
-        self.options = parse_options(self.Options, options, self.name)
+        self.options = self.typed_options(options)
         self.seed = 0
         """The run's seed (repetition), set by the harness before ``compile``: a randomized
         solver draws from ``numpy.random.default_rng(self.seed)``."""
+
+    @classmethod
+    def typed_options(cls, options: Mapping[str, Any]) -> Any:
+        """``options`` (strings from a spec, or typed values) as this solver's ``Options``, checked:
+        what ``Solver(**options)`` stores. A solver whose options fill one another (presets)
+        overrides this, not ``__init__``; a SolverError names a bad option."""
+        return parse_options(cls.Options, options, cls.name)
 
     @classmethod
     def available(cls) -> Availability:
@@ -152,13 +158,16 @@ class Solver(ABC):
 
     def options_json(self) -> str:
         """The options that differ from the defaults, as canonical JSON (the ``options`` column)."""
-        defaults = self.Options()
-        changed = {
-            f.name: getattr(self.options, f.name)
-            for f in dataclasses.fields(self.options)
-            if getattr(self.options, f.name) != getattr(defaults, f.name)
-        }
-        return json.dumps(changed, sort_keys=True, default=str)
+        return options_json(changed_options(self.options, self.Options()))
+
+
+def changed_options(options: Any, reference: Any) -> dict[str, Any]:
+    """The fields of the dataclass ``options`` whose values differ from ``reference``'s."""
+    return {
+        f.name: getattr(options, f.name)
+        for f in dataclasses.fields(options)
+        if getattr(options, f.name) != getattr(reference, f.name)
+    }
 
 
 def convert_solver_option(value: Any, annotation: Any, key: str) -> Any:

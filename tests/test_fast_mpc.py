@@ -24,10 +24,10 @@ from benchmark.simulate import closed_loop
 from formulations import Agent, ModeGroup, PathConstraint, Problem
 from formulations.decompose import DecompositionError, additive_terms, decompose
 from solvers.base import SolverError
-from solvers.mpc.fast_mpc import MpcNlp, NlpSettings
+from solvers.mpc.fast_mpc import MpcNlp
 from solvers.transcription import jit
 from solvers.transcription.nlp import RelaxedNlp
-from tests_helpers import toy_problem
+from tests_helpers import fixed_settings, toy_problem
 
 NEAR_OBSTACLE_X = np.array([9.2, 9.6, 6.0, 10.8, 14.2, 9.0])
 """Robot 1 1.2 m from its obstacle at (10, 10.5) at t = 4.3 s: sensed, the plan must change."""
@@ -157,18 +157,18 @@ def test_a_coupling_term_keeps_the_problem_centralized_and_says_why():
     problem = two_lanes(coupling=1.0)
     with pytest.raises(DecompositionError, match="couple"):
         decompose(problem)
-    mpc = MpcNlp(problem, NlpSettings(), decompose=True)
+    mpc = MpcNlp(problem, fixed_settings(), decompose=True)
     assert not mpc.decomposed and "couple" in mpc.centralized_reason
-    assert MpcNlp(two_lanes(), NlpSettings()).decomposed
-    assert MpcNlp(toy_problem(), NlpSettings()).centralized_reason == "agents: no agents declared"
+    assert MpcNlp(two_lanes(), fixed_settings()).decomposed
+    assert MpcNlp(toy_problem(), fixed_settings()).centralized_reason == "agents: no agents declared"
 
 
 @pytest.mark.parametrize("nlp", ["ipopt", "fatrop"])
 def test_decomposed_and_centralized_solves_agree(nlp):
     problem = two_lanes()
     p = problem.p_default
-    split = MpcNlp(problem, NlpSettings(solver=nlp), decompose=True).solve(problem.x0, 0.0, p)
-    whole = MpcNlp(problem, NlpSettings(solver=nlp), decompose=False).solve(problem.x0, 0.0, p)
+    split = MpcNlp(problem, fixed_settings(nlp=nlp), decompose=True).solve(problem.x0, 0.0, p)
+    whole = MpcNlp(problem, fixed_settings(nlp=nlp), decompose=False).solve(problem.x0, 0.0, p)
     assert split.status == whole.status == "ok"
     assert split.objective == pytest.approx(whole.objective, rel=1e-6)
     np.testing.assert_allclose(split.x, whole.x, atol=1e-5)
@@ -207,8 +207,8 @@ def test_fatrop_refuses_an_nlp_that_is_not_stage_wise_with_a_clear_error():
         path_constraints=[PathConstraint("c", 1 - base.x * u)],
     )
     with pytest.raises(SolverError, match="not stage-wise.*nlp=ipopt"):
-        MpcNlp(problem, NlpSettings())
-    ipopt = MpcNlp(problem, NlpSettings(solver="ipopt"))
+        MpcNlp(problem, fixed_settings())
+    ipopt = MpcNlp(problem, fixed_settings(nlp="ipopt"))
     assert ipopt.solve(problem.x0, 0.0, problem.p_default).status == "ok"
     assert ipopt.parts[0].fallback is None  # no fallback to a fatrop that cannot take the NLP
 
@@ -510,7 +510,7 @@ def test_the_race_keeps_the_better_of_cold_and_finished_warm_solves(monkeypatch,
     16 iterations); iterations count every solve of the sample."""
     from solvers.mpc.fast_mpc import WarmStartedNlp
 
-    part = WarmStartedNlp(toy_problem(), NlpSettings())
+    part = WarmStartedNlp(toy_problem(), fixed_settings())
     stopped = _result("limit", 1.0, 16)
     results = {
         "cold": _result(cold[0], cold[1], 11),
@@ -649,9 +649,9 @@ def test_fatrop_ignores_initial_multipliers_so_its_warm_start_passes_none():
     from solvers.mpc.fast_mpc import WarmStartedNlp, solver_options
 
     problem = formulations.build("nsb_static", t_final_s=0.5)
-    sub = MpcNlp(problem, NlpSettings()).subproblems[0]
-    part = WarmStartedNlp(sub.problem, NlpSettings())
-    assert not part.settings.pass_duals and replace(part.settings, solver="ipopt").pass_duals
+    sub = MpcNlp(problem, fixed_settings()).subproblems[0]
+    part = WarmStartedNlp(sub.problem, fixed_settings())
+    assert not part.settings.pass_duals and replace(part.settings, nlp="ipopt").pass_duals
     p = sub.local_parameters(problem.p_default)
     first = part.solve_cold(part.nlp.problem.x0, 0.0, p)
     nlp = part.nlp

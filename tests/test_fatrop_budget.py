@@ -17,7 +17,7 @@ import pytest
 import formulations
 import solvers
 from solvers.mpc.fast_mpc import WarmStartedNlp
-from solvers.mpc.settings import NlpSettings
+from tests_helpers import fixed_settings
 
 
 @pytest.fixture(scope="module")
@@ -26,7 +26,7 @@ def egerstedt():
 
 
 def _first_sample(problem, **settings):
-    part = WarmStartedNlp(problem, NlpSettings(solver="fatrop", **settings))
+    part = WarmStartedNlp(problem, fixed_settings(nlp="fatrop", **settings))
     return part.solve(problem.x0, 0.0, problem.p_default)
 
 
@@ -41,8 +41,8 @@ def uncut(egerstedt):
 def test_fatrop_over_its_budget_hands_the_sample_to_ipopt(egerstedt, uncut):
     res = _first_sample(egerstedt)
     assert (res.status, res.solver) == ("ok", "ipopt")
-    stopped = WarmStartedNlp(egerstedt, NlpSettings(solver="fatrop", max_iter=100, nlp_fallback=False))
-    ipopt = WarmStartedNlp(egerstedt, NlpSettings(solver="ipopt", nlp_fallback=False))
+    stopped = WarmStartedNlp(egerstedt, fixed_settings(nlp="fatrop", max_iter=100, nlp_fallback=False))
+    ipopt = WarmStartedNlp(egerstedt, fixed_settings(nlp="ipopt", nlp_fallback=False))
     at_budget = stopped.solve(egerstedt.x0, 0.0, egerstedt.p_default)
     alone = ipopt.solve(egerstedt.x0, 0.0, egerstedt.p_default)
     assert at_budget.status == "limit"
@@ -58,18 +58,18 @@ def test_where_ipopt_fails_too_fatrop_runs_on_to_its_own_optimum(egerstedt, uncu
 
 
 def test_no_budget_without_a_fallback_or_for_ipopt(egerstedt):
-    part = WarmStartedNlp(egerstedt, NlpSettings(solver="fatrop", nlp_fallback=False))
+    part = WarmStartedNlp(egerstedt, fixed_settings(nlp="fatrop", nlp_fallback=False))
     assert part._budget() is None
-    part = WarmStartedNlp(egerstedt, NlpSettings(solver="ipopt"))
+    part = WarmStartedNlp(egerstedt, fixed_settings(nlp="ipopt"))
     assert part._budget() is None
-    part = WarmStartedNlp(egerstedt, NlpSettings(solver="fatrop", fatrop_budget_iter=50))
+    part = WarmStartedNlp(egerstedt, fixed_settings(nlp="fatrop", fatrop_budget_iter=50))
     assert part._budget() == replace(part.settings, max_iter=50)
 
 
 def test_the_budget_is_a_sur_option_the_paper_preset_turns_off():
     sur = solvers.get("sur")
-    assert sur().options.settings().fatrop_budget_iter == 100
-    assert sur(preset="paper").options.settings().fatrop_budget_iter == 0
-    assert sur(fatrop_budget_iter=30).options.settings().fatrop_budget_iter == 30
+    assert sur().options.fatrop_budget_iter == 100
+    assert sur(preset="paper").options.fatrop_budget_iter == 0
+    assert sur(fatrop_budget_iter=30).options.fatrop_budget_iter == 30
     with pytest.raises(ValueError, match="fatrop_budget_iter must be >= 0"):
         sur(fatrop_budget_iter=-1)

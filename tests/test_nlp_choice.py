@@ -110,7 +110,7 @@ def test_a_cold_solve_over_the_budget_is_timed_once_and_a_limit_is_a_failure():
 
     for iterations, calls in ((3001, 1), (40, WARMUP_REPEATS)):
         part = Part(iterations)
-        trial = run_trial(part, NlpSettings(solver="fatrop"))
+        trial = run_trial(part, NlpSettings(nlp="fatrop", warm_start="shift"))
         assert part.calls == calls and trial.iterations == [iterations] and not trial.slow
         assert trial.failed == f"did not converge at x0 (Maximum_Iterations_Exceeded after {iterations} iterations)"
 
@@ -256,7 +256,8 @@ def test_agents_that_share_a_solver_get_the_fallback_too():
 
     problem = cart()
     for fallback, expect in ((True, ("ok", "ipopt")), (False, ("limit", "fatrop"))):
-        base = WarmStartedNlp(problem, NlpSettings(solver="fatrop", max_iter=30, nlp_fallback=fallback))
+        settings = NlpSettings(nlp="fatrop", warm_start="shift", max_iter=30, nlp_fallback=fallback)
+        base = WarmStartedNlp(problem, settings)
         agent = SharedShapeNlp(base, problem)
         res = agent.solve(problem.x0, 0.0, problem.p_default)
         assert (res.status, res.solver) == expect

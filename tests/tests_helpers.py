@@ -63,6 +63,14 @@ def toy_problem(n_intervals: int = 6, hard_lower: float | None = None, **changes
     return Problem(**fields)
 
 
+def fixed_settings(**given):
+    """An NlpSettings with nothing measured at compile time (fatrop, the shifted warm start,
+    interpreted NLP functions: what the tests of the MPC parts are written for), changed by ``given``."""
+    from solvers.mpc.settings import NlpSettings
+
+    return NlpSettings(**{"nlp": "fatrop", "warm_start": "shift", "jit": "off", **given})
+
+
 def run_cli(*args: str, cwd: str | os.PathLike | None = None, timeout: float = 600) -> subprocess.CompletedProcess:
     """Run the installed console script (the real entry point), capturing output."""
     exe = Path(sys.executable).with_name("miocp-bench")

@@ -30,122 +30,52 @@ fixed-mode NLP's value.
 from __future__ import annotations
 
 import dataclasses
-import json
 import os
+from collections.abc import Mapping
 from dataclasses import dataclass, fields
-from typing import Any, ClassVar
+from typing import Any
 
 import numpy as np
 
 from formulations.problem import Problem
+from formulations.spec import options_json
 
-from ..base import Capabilities, Compiled, Solution, Solver, SolverError, available_cores
+from ..base import Capabilities, Compiled, Solution, Solver, SolverError, available_cores, changed_options
 from ..mpc.fast_mpc import MpcNlp, part_settings
-from ..mpc.settings import WARM_STARTS, NlpSettings
-from ..transcription.jit import jit_mode
+from ..mpc.settings import PRESETS, NlpSettings
 from ..transcription.nlp import RelaxedNlp
-from .relaxed import RelaxedNlpOptions, round_plan
+from .relaxed import round_plan
 
 QP_SOLVERS = ("osqp", "qpoases", "qrqp", "proxqp")
 
 
 @dataclass(frozen=True)
-class SurOptions(RelaxedNlpOptions):
-    """Options of ``sur``: those of :class:`RelaxedNlpOptions`, plus (see :mod:`solvers.mpc.fast_mpc`)
+class SurOptions(NlpSettings):
+    """Options of ``sur``: those of the per-sample NLP (:class:`~solvers.mpc.settings.NlpSettings`,
+    with their defaults, the ``fast`` preset: preset, nlp, decompose, warm_start, mu_init, warm_tol,
+    cold_race_iter, cold_start, jit, nlp_fallback, fatrop_budget_iter, and the discretisation,
+    max_iter, tol and time_limit_s), plus (see :mod:`solvers.mpc.fast_mpc`)
 
-    - preset: ``fast`` or ``paper``; fills every option below, and warm_start, that you do not give;
-    - nlp: ``auto`` (fatrop, or Ipopt where fatrop fails or is slower in a warm-up: see
-      :func:`~solvers.mpc.nlp_choice.decide`), ``fatrop`` or ``ipopt``; decompose: one NLP
-      per agent when the problem separates;
-    - warm_start: ``auto`` (default: ``simulate`` unless ``shift``'s warm-started solves take fewer
-      iterations in a warm-up at compile time, :func:`~solvers.mpc.nlp_choice.choose_warm_start`),
-      ``simulate`` (the last solution shifted, its states simulated from the measured state),
-      ``shift``, ``previous`` (unshifted, the paper's) or ``none``;
-    - mu_init: initial barrier of warm-started solves (0: the solver's default, primal-only warm start);
-    - warm_tol: tolerance of warm-started solves (0: tol; cold and open-loop solves meet tol);
-    - cold_race_iter: a warm-started solve not converged within this many iterations is stopped
-      and raced against a cold start, the better kept (0: never);
-    - cold_start: ``rollout`` (modes uniform, dynamics simulated from x0) or ``hold`` (x at x0);
-    - jit: ``auto``, ``on`` (true) or ``off`` (false): the NLP functions compiled to C by the system
-      compiler, cached on disk; auto compiles when they are small enough (:mod:`solvers.transcription.jit`);
-    - nlp_fallback: a sample whose solve fails (status not ok, after the cold race) is solved once
-      more by the other NLP solver (fatrop <-> Ipopt), the better kept; the step's ``nlp`` says which;
-    - fatrop_budget_iter: with the fallback, fatrop's solves of a sample stop after this many
-      iterations and the sample goes to Ipopt; only where Ipopt fails too does fatrop go on to
-      max_iter (0: no budget);
     - rti: one SQP step per sample (real-time iteration, QP by ``qpsol``) instead of a converged solve;
     - workers: processes that solve the agents' NLPs of a sample at the same time (``auto``: the
       available cores, when the problem decomposes into at least :data:`AUTO_WORKERS_MIN_AGENTS`
       agents; 1: one after the other); the results are the same bits (:mod:`solvers.mpc.parallel`).
 
-    time_limit_s applies to Ipopt only (fatrop has no time limit).
+    time_limit_s applies to Ipopt only (fatrop has no time limit). The compiled solver reads these
+    options themselves: a new option is a field here (or in NlpSettings) and the code that reads it.
     """
 
-    preset: str = "fast"  # fast, or paper (the paper-faithful baseline); sets the options you do not give
-    nlp: str = "auto"  # auto (fatrop, Ipopt where fatrop fails or is slower), fatrop or ipopt
-    decompose: bool = True  # one NLP per agent when the problem separates
-    warm_start: str = "auto"  # simulate or shift, measured at compile time; shift, simulate, previous or none
-    WARM_STARTS: ClassVar[tuple[str, ...]] = WARM_STARTS
-    mu_init: float = 1e-6  # initial barrier of warm-started solves (0: the solver's default)
-    warm_tol: float = 1e-5  # tolerance of warm-started solves (0: tol)
-    cold_race_iter: int = 15  # a warm solve not converged in this many iterations races a cold start (0: never)
-    cold_start: str = "rollout"  # rollout (dynamics simulated from x0) or hold (x at x0)
-    jit: bool | str = "auto"  # NLP functions compiled to C: auto (when small enough), on or off
-    nlp_fallback: bool = True  # a sample the NLP solver fails is solved once more by the other one
-    fatrop_budget_iter: int = 100  # with a fallback, fatrop's solves of a sample stop here for Ipopt (0: never)
     rti: bool = False  # one SQP step per sample instead of a converged solve
     qpsol: str = "osqp"  # QP solver of the RTI step: osqp, qpoases, qrqp or proxqp
     workers: int | str = "auto"  # processes for the agents' NLPs of a sample: auto (cores, for fleets) or a number
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        if self.preset not in PRESETS:
-            raise ValueError(f"preset must be one of {', '.join(PRESETS)}, got {self.preset!r}")
-        object.__setattr__(self, "jit", jit_mode(self.jit))
         if self.qpsol not in QP_SOLVERS:
             raise ValueError(f"qpsol must be one of {', '.join(QP_SOLVERS)}, got {self.qpsol!r}")
         workers = self.workers
         if workers != "auto" and (isinstance(workers, bool) or not str(workers).isdigit() or int(workers) < 1):
             raise ValueError(f"workers must be auto or an integer >= 1, got {workers!r}")
-        self.settings()  # nlp, cold_start, mu_init checked there
-
-    def settings(self) -> NlpSettings:
-        """The per-sample NLP settings these options stand for."""
-        return NlpSettings(
-            solver=self.nlp,
-            warm_start=self.warm_start,
-            cold_start=self.cold_start,
-            mu_init=self.mu_init,
-            warm_tol=self.warm_tol,
-            cold_race_iter=self.cold_race_iter,
-            max_iter=self.max_iter,
-            tol=self.tol,
-            time_limit_s=self.time_limit_s,
-            jit=self.jit,
-            nlp_fallback=self.nlp_fallback,
-            fatrop_budget_iter=self.fatrop_budget_iter,
-            integrator=self.integrator,
-            substeps=self.substeps,
-        )
-
-
-PRESETS: dict[str, dict[str, Any]] = {
-    "fast": {},
-    "paper": {
-        "nlp": "ipopt",
-        "decompose": False,
-        "warm_start": "previous",
-        "mu_init": 0.0,
-        "warm_tol": 0.0,
-        "cold_race_iter": 0,
-        "cold_start": "hold",
-        "jit": "off",
-        "rti": False,
-        "nlp_fallback": False,
-        "fatrop_budget_iter": 0,
-    },
-}
-"""What each preset sets (``fast`` is the defaults of :class:`SurOptions`)."""
 
 
 AUTO_WORKERS_MIN_AGENTS = 3
@@ -174,11 +104,11 @@ class SurCompiled(Compiled):
     def __init__(self, problem: Problem, options: SurOptions):
         super().__init__(problem)
         self.options = options
-        settings, free_end = options.settings(), problem.free_end_time is not None
+        settings, free_end = options, problem.free_end_time is not None
         if free_end and options.rti:
             raise SolverError("sur: rti=true takes one SQP step per sample and does not optimise a free end time")
         if free_end:  # T couples every stage and agent: one NLP, Ipopt (fatrop needs the stage structure)
-            settings = dataclasses.replace(settings, solver="ipopt")
+            settings = dataclasses.replace(settings, nlp="ipopt")
         if options.rti and settings.warm_start == "auto":  # RTI's step linearises at the shifted plan
             settings = dataclasses.replace(settings, warm_start="shift")
         self.mpc = MpcNlp(
@@ -211,7 +141,7 @@ class SurCompiled(Compiled):
         """The NLP solver of the parts (``fatrop``, ``ipopt``, or both joined by ``+``), or ``rti``."""
         if self.options.rti:
             return "rti"
-        return "+".join(dict.fromkeys(part_settings(part).solver for part in self.mpc.parts))
+        return "+".join(dict.fromkeys(part_settings(part).nlp for part in self.mpc.parts))
 
     @property
     def warm_start(self) -> str:
@@ -283,27 +213,25 @@ class SurSolver(Solver):
     summary = "relaxed NLP (multiple shooting; per agent, fatrop, warm-started) + Sum-Up Rounding"
     capabilities = Capabilities(warm_start=True, free_end_time=True, continuous_controls=True)
 
-    def __init__(self, **options: Any):
+    @classmethod
+    def typed_options(cls, options: Mapping[str, Any]) -> SurOptions:
+        """The options of ``preset`` (:data:`~solvers.mpc.settings.PRESETS`) that you do not give,
+        then those you give."""
         preset = options.get("preset", SurOptions.preset)
         if preset not in PRESETS:
             known = ", ".join(PRESETS)
-            raise SolverError(f"{self.name}: option preset={preset!r} is not one of {known}")
+            raise SolverError(f"{cls.name}: option preset={preset!r} is not one of {known}")
         given = {f.name for f in fields(SurOptions)} & set(options)
-        super().__init__(**{**{k: v for k, v in PRESETS[preset].items() if k not in given}, **options})
+        return super().typed_options({**{k: v for k, v in PRESETS[preset].items() if k not in given}, **options})
 
     def options_json(self) -> str:
         """The options that differ from their preset's values, and the preset if it is not the default:
         ``{"preset": "paper"}`` rather than every option the preset sets."""
         preset = self.options.preset
-        reference = SurOptions(**{**PRESETS[preset], "preset": preset})
-        changed = {
-            f.name: getattr(self.options, f.name)
-            for f in fields(self.options)
-            if getattr(self.options, f.name) != getattr(reference, f.name)
-        }
+        changed = changed_options(self.options, SurOptions(**{**PRESETS[preset], "preset": preset}))
         if preset != SurOptions.preset:
             changed["preset"] = preset
-        return json.dumps(changed, sort_keys=True, default=str)
+        return options_json(changed)
 
     @classmethod
     def explain_defaults(cls, problem: Problem) -> str:

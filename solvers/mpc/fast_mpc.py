@@ -75,14 +75,14 @@ class WarmStartedNlp:
         self._budgeted: NlpSettings | None = None
         if settings.cold_start == "rollout" or settings.warm_start in ("auto", "simulate"):
             self.nlp.build_rollout()  # here, not in the first sample
-        if settings.solver == "auto":
+        if settings.nlp == "auto":
             solver, self.choice = self._choose(settings)
-            settings = replace(settings, solver=solver)
+            settings = replace(settings, nlp=solver)
         auto_warm = settings.warm_start == "auto"
         try:
             self.use_settings(replace(settings, warm_start="shift") if auto_warm else settings)
         except RuntimeError:  # fatrop's structure detection refuses a row coupling two stages
-            if settings.solver != "fatrop":
+            if settings.nlp != "fatrop":
                 raise
             raise SolverError(
                 f"nlp=fatrop: the NLP of {problem.scenario!r} is not stage-wise as fatrop needs it "
@@ -98,10 +98,10 @@ class WarmStartedNlp:
         if settings.warm_start == "auto":
             settings = replace(settings, warm_start="shift")
         try:
-            fatrop = run_trial(self, replace(settings, solver="fatrop"))
+            fatrop = run_trial(self, replace(settings, nlp="fatrop"))
         except RuntimeError:  # fatrop's structure detection
             fatrop = Trial("fatrop", failed=f"cannot run it: the NLP is not stage-wise ({NOT_STAGE_WISE})")
-        ipopt = None if clearly_fatrop(fatrop) else run_trial(self, replace(settings, solver="ipopt"))
+        ipopt = None if clearly_fatrop(fatrop) else run_trial(self, replace(settings, nlp="ipopt"))
         self.reset()
         return decide(fatrop, ipopt)
 
@@ -111,12 +111,12 @@ class WarmStartedNlp:
         warm-started path failed, where the default start is the robust one). Made here, at compile
         time, and interpreted: it solves the rare failed samples, not worth a C library. ``nlp=auto``
         built it already for its warm-up (reused). None where fatrop cannot take the NLP (not stage-wise)."""
-        other = replace(self.settings, solver="ipopt" if self.settings.solver == "fatrop" else "fatrop")
+        other = replace(self.settings, nlp="ipopt" if self.settings.nlp == "fatrop" else "fatrop")
         options = solver_options(other, "cold")
         made = (str(None), repr(options))
         if made not in self._made:
             try:
-                self._made[made] = self.nlp.create_solver(other.solver, options)
+                self._made[made] = self.nlp.create_solver(other.nlp, options)
             except RuntimeError:  # fatrop's structure detection: not stage-wise
                 return None
         return self._made[made]
@@ -128,7 +128,7 @@ class WarmStartedNlp:
         self.cold = self._solver("cold")
         self.nlp.solver = self.cold
         self.fallback = self._fallback_solver() if settings.nlp_fallback else None
-        cut = settings.solver == "fatrop" and 0 < settings.fatrop_budget_iter < settings.max_iter
+        cut = settings.nlp == "fatrop" and 0 < settings.fatrop_budget_iter < settings.max_iter
         self._budgeted = replace(settings, max_iter=settings.fatrop_budget_iter) if cut else None
 
     def _create_solvers(self, library) -> None:
@@ -150,7 +150,7 @@ class WarmStartedNlp:
             options = solver_options(settings, start)
             made = (str(self._library), repr(options))
             if made not in self._made:
-                self._made[made] = self.nlp.create_solver(settings.solver, options, self._library)
+                self._made[made] = self.nlp.create_solver(settings.nlp, options, self._library)
             solver = self._by_start[key] = self._made[made]
         return solver
 
@@ -169,7 +169,7 @@ class WarmStartedNlp:
     def jit_sources(self) -> list[tuple[Any, str]]:
         """(solver, file stem) of the solvers whose NLP functions :mod:`solvers.transcription.jit` compiles; the
         other starts' solvers evaluate the cold one's functions (see :meth:`use_libraries`)."""
-        return [(self.cold, f"miocp_{self.settings.solver}")]
+        return [(self.cold, f"miocp_{self.settings.nlp}")]
 
     def use_libraries(self, libraries: list) -> None:
         """Load the solvers from the compiled libraries of :meth:`jit_sources` (a None: stay as is;
@@ -404,9 +404,7 @@ class MpcNlp:
         problems = self._split(problem, settings, decompose, lift)
         self.parts = [make(problems[0], settings)]
         first = part_settings(self.parts[0])
-        measured = {
-            name: getattr(first, name) for name in ("solver", "warm_start") if getattr(settings, name) == "auto"
-        }
+        measured = {name: getattr(first, name) for name in ("nlp", "warm_start") if getattr(settings, name) == "auto"}
         if measured and len(problems) > 1:  # measured on the first agent, used for all
             settings = replace(settings, **measured)
             note = f"{self.subproblems[0].agent.name}'s measured choice, for every agent"

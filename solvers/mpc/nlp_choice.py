@@ -165,7 +165,7 @@ def _warm_iterations(part: WarmStartedNlp, cold: NlpResult, p: np.ndarray) -> li
 
 
 def choose_warm_start(part: WarmStartedNlp, settings: NlpSettings) -> tuple[str, str]:
-    """``warm_start=auto``: ``simulate`` or ``shift``, and why, for ``settings.solver`` on ``part``.
+    """``warm_start=auto``: ``simulate`` or ``shift``, and why, for ``settings.nlp`` on ``part``.
 
     Both warm starts run the warm-up's warm-started solves (:func:`run_trial`'s, from one cold
     solve at x0); ``shift`` is chosen when its solves took fewer iterations in all, else
@@ -201,14 +201,14 @@ def choose_warm_start(part: WarmStartedNlp, settings: NlpSettings) -> tuple[str,
 
 
 def run_trial(part: WarmStartedNlp, settings: NlpSettings) -> Trial:
-    """The warm-up of one solver (``settings.solver``) on ``part``, with the solvers it would use
+    """The warm-up of one solver (``settings.nlp``) on ``part``, with the solvers it would use
     (its fallback and budget included: each solve is a sample as a closed loop makes it): a
     cold solve at x0 (timed once when it takes more than AUTO_FATROP_BUDGET iterations, else as
     the best of WARMUP_REPEATS), then (if it converged) the warm-started ones. A cold solve that does not
     converge, or any non-finite iterate, is a failure (:attr:`Trial.failed`); a converged one in
     many iterations is only slow (:attr:`Trial.slow`), and its warm-started solves are measured."""
     pr = part.nlp.problem
-    trial = Trial(settings.solver, samples=max(1, int(round((pr.t_final_s or pr.horizon_s) / pr.dt_s))))
+    trial = Trial(settings.nlp, samples=max(1, int(round((pr.t_final_s or pr.horizon_s) / pr.dt_s))))
     part.use_settings(settings)
     x, p = pr.x0.copy(), pr.p_default
     cold, ms = _timed(lambda: part.solve_sample(x, 0.0, p))
@@ -216,7 +216,7 @@ def run_trial(part: WarmStartedNlp, settings: NlpSettings) -> Trial:
         ms = min(ms, _timed(lambda: part.solve_sample(x, 0.0, p), WARMUP_REPEATS - 1)[1])
     trial.iterations.append(cold.iterations)
     trial.times_ms.append(ms)
-    trial.by_fallback += cold.solver not in ("", settings.solver)
+    trial.by_fallback += cold.solver not in ("", settings.nlp)
     if not np.isfinite(cold.primal).all():
         trial.failed = f"gave a non-finite iterate at x0 ({cold.return_status}, {cold.iterations} iterations)"
         return trial
@@ -226,7 +226,7 @@ def run_trial(part: WarmStartedNlp, settings: NlpSettings) -> Trial:
     for res, ms in _warm_samples(part, cold, p, WARMUP_REPEATS):
         trial.iterations.append(res.iterations)
         trial.times_ms.append(ms)
-        trial.by_fallback += res.solver not in ("", settings.solver)
+        trial.by_fallback += res.solver not in ("", settings.nlp)
         if not np.isfinite(res.primal).all():
             trial.failed = (
                 f"gave a non-finite warm-started solve ({res.return_status}) after converging at x0 "

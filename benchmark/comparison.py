@@ -170,10 +170,12 @@ def _as_stored(label: str, present: set[str], folders: Sequence[str]) -> str:
     prefix = next((f for f in sorted(folders, key=len, reverse=True) if label.startswith(f + ":")), "")
     spec = label[len(prefix) + 1 :] if prefix else label
     try:
-        name, options = solvers.parse_spec(spec)
-        canonical = compare.config_label(name, solvers.create(name, **options).options_json())
-    except Exception:  # noqa: BLE001 - an unknown solver or option: paired_test says which labels exist
+        parsed = solvers.SolverSpec.parse(spec)
+    except solvers.SolverError:  # malformed: paired_test says which labels exist
         return label
+    if parsed.error is not None:  # an unknown solver or option, likewise
+        return label
+    canonical = parsed.label
     return f"{prefix}:{canonical}" if prefix else canonical
 
 

@@ -87,18 +87,19 @@ def _preload(modules: Sequence[str], problems: Sequence[tuple[str, dict]]) -> No
 
 def _build(name: str, options: dict) -> None:
     """Build a built-in scenario that is not seeded (its problem depends on its options only, not
-    on a run's seed) into :data:`benchmark.worker.PROBLEMS`; a forked run starts from its copy.
+    on a run's seed) into :data:`benchmark.runner.PROBLEMS`; a forked run starts from its copy.
     Plugins' scenarios are built by their runs (the server imports their modules, but calls no
     builder of theirs), and so is a build that fails (its runs report it)."""
     import formulations
     from formulations.fingerprint import problem_fingerprint
     from formulations.registry import BUILTIN_SOURCE
-    from formulations.spec import options_json
+
+    from .runner import scenario_problem
 
     try:
         scenario = formulations.get(name)
         if scenario.source == BUILTIN_SOURCE and not scenario.seeded:
-            problem = worker.PROBLEMS[(name, options_json(options))] = scenario.build(options)
+            problem = scenario_problem(scenario, options, None)
             problem_fingerprint(problem)  # computed once here: every forked run has it
     except Exception:  # noqa: BLE001 - the runs build it themselves and report what fails
         pass

@@ -13,20 +13,10 @@ from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
-from formulations.spec import spec_label
-
 from .inputs import InputError, loads_json, read_text
 from .runner import Case, suite_cases
 from .storage import atomic_write_text
-from .suite import (
-    Suite,
-    SuiteError,
-    check_repetitions,
-    check_solver_spec,
-    check_timeout,
-    scenario_entry,
-    table_solver_spec,
-)
+from .suite import Suite, SuiteError, check_repetitions, check_timeout, scenario_entry, table_solver_spec
 
 PLAN_FILE = "plan.json"
 MAX_CASES = 100_000
@@ -115,10 +105,7 @@ class RunPlan:
 def declared_cases(suite: Suite) -> int:
     """The cases a suite declares, before it is expanded (nothing built): each distinct
     ``[[matrix]]`` block's scenarios x distinct solver specs, times the repetitions."""
-    blocks = {
-        (tuple(spec_label(name, options) for name, options in m.scenarios), tuple(dict.fromkeys(m.solvers)), m.mode)
-        for m in suite.matrices
-    }
+    blocks = {(tuple(s.label for s in m.scenarios), tuple(dict.fromkeys(m.solvers)), m.mode) for m in suite.matrices}
     return sum(len(scenarios) * len(specs) for scenarios, specs, _ in blocks) * suite.repetitions
 
 
@@ -148,9 +135,10 @@ def _text(data: dict, key: str, where: str, required: bool = False) -> str:
     return value
 
 
-def _case(entry: Any, where: str, checked: set[str]) -> Case:
+def _case(entry: Any, where: str, checked: dict[str, Any]) -> Case:
     """One stored case, with the checks a suite's entries get: the scenario and its options
-    against the builder, the solver and its options as a suite's solver table."""
+    against the builder, the solver and its options as a suite's solver table; the case carries
+    the solver spec read (each distinct one read once)."""
     if not isinstance(entry, dict) or set(entry) - _CASE_KEYS or not {"scenario", "solver"} <= set(entry):
         raise SuiteError(
             f"{where}: must be an object with scenario, solver and some of "
@@ -163,12 +151,11 @@ def _case(entry: Any, where: str, checked: set[str]) -> Case:
     scenario = "scenario " + _identity(case.scenario, case.scenario_options)
     if scenario not in checked:  # each distinct scenario and solver spec is checked once
         scenario_entry(case.scenario, case.scenario_options, f"{where}: scenario")
-        checked.add(scenario)
+        checked[scenario] = None
     solver = "solver " + _identity(case.solver, case.options)
     if solver not in checked:
-        check_solver_spec(table_solver_spec(case.solver, case.options, f"{where}: solver"), f"{where}: solver")
-        checked.add(solver)
-    return case
+        checked[solver] = table_solver_spec(case.solver, case.options, f"{where}: solver")
+    return case.carrying(solver=checked[solver])
 
 
 def _identity(name: str, options: dict) -> str:
@@ -199,6 +186,6 @@ def check_plan(data: Any, where: str) -> tuple[Suite, list[Case]]:
     listed = data.get("cases")
     if not isinstance(listed, list) or len(listed) > MAX_CASES:
         raise SuiteError(f"{where}: cases: must be a list of at most {MAX_CASES:,} cases (benchmark.plan.MAX_CASES)")
-    checked: set[str] = set()
+    checked: dict[str, Any] = {}
     cases = [_case(entry, f"{where}: cases[{i}]", checked) for i, entry in enumerate(listed)]
     return suite, cases

@@ -7,14 +7,14 @@ A failing run never stops the others: a build, compile or solve error becomes a 
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
-import math
 import random
 import re
 import time
 from collections.abc import Iterable, Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from datetime import UTC, datetime
 from importlib.metadata import PackageNotFoundError, version
 from typing import Any
@@ -29,8 +29,8 @@ from formulations.fingerprint import problem_fingerprint
 from formulations.limits import check_nlp_memory
 from formulations.problem import Problem, ProblemError
 from formulations.registry import ProblemPluginError
-from formulations.spec import option_text, options_json, spec_label
-from solvers.registry import PluginError
+from formulations.spec import ScenarioSpec, canonical_text, options_json
+from solvers import SolverSpec
 
 from .inputs import MAX_NAME_CHARS
 from .metrics import metrics
@@ -102,74 +102,96 @@ class Case:
     @property
     def scenario_label(self) -> str:
         """``scenario[k=v,...]`` (keys sorted), plain ``scenario`` without options."""
-        return spec_label(self.scenario, self.scenario_options)
+        return self.scenario_spec.label
+
+    @classmethod
+    def of(cls, scenario: ScenarioSpec, solver: SolverSpec, mode: str = "closed_loop", seed: int = 0) -> Case:
+        """The case of a scenario and a solver read at the edge (their canonical options), carrying both specs."""
+        case = cls(scenario.name, solver.name, dict(solver.options), mode, seed, dict(scenario.options))
+        return case.carrying(scenario, solver)
+
+    def carrying(self, scenario: ScenarioSpec | None = None, solver: SolverSpec | None = None) -> Case:
+        """This case with the specs it was read with (of its own fields: a stored plan's case, once
+        checked), so that nothing reads them again; returns the case."""
+        if scenario is not None:
+            self.__dict__["scenario_spec"] = scenario
+        if solver is not None:
+            self.__dict__["solver_spec"] = solver
+        return self
+
+    @functools.cached_property
+    def scenario_spec(self) -> ScenarioSpec:
+        """The case's scenario with its options (made once, from the fields unless the case carries one)."""
+        return ScenarioSpec(self.scenario, self.scenario_options)
+
+    @functools.cached_property
+    def solver_spec(self) -> SolverSpec:
+        """The case's solver with its options, typed and canonical (made once: the solver is constructed
+        once per process, see :meth:`~solvers.SolverSpec.solver`)."""
+        return SolverSpec.of(self.solver, self.options)
+
+    def __getstate__(self) -> dict[str, Any]:
+        """A pickled case (sent to a Dask worker) holds its fields; the specs are made again there."""
+        return {f.name: getattr(self, f.name) for f in fields(self)}
 
 
-ScenarioEntry = str | tuple[str, Mapping[str, Any]]
-"""A scenario as a name, or a name with its options (already checked)."""
+ScenarioEntry = str | tuple[str, Mapping[str, Any]] | ScenarioSpec
+"""A scenario as a name, or a name with its options (already checked: a ScenarioSpec)."""
 
 
-def _scenario_entry(entry: ScenarioEntry) -> tuple[str, dict[str, Any]]:
-    return (entry, {}) if isinstance(entry, str) else (entry[0], dict(entry[1]))
+def _scenario_spec(entry: ScenarioEntry) -> ScenarioSpec:
+    if isinstance(entry, ScenarioSpec):
+        return entry
+    return ScenarioSpec(entry, {}) if isinstance(entry, str) else ScenarioSpec(entry[0], dict(entry[1]))
 
 
-def _expansion_problem(name: str, options: dict[str, Any]) -> Problem | None:
+PROBLEMS: dict[tuple[str, str, int | None], Problem] = {}
+"""The problems this process built, by scenario, options (canonical JSON) and seed (None: a
+scenario that is not seeded), so that each is built once per process: the plan's expansion and an
+in-process run share one; a run forked from the fork server starts from the server's (a copy)."""
+
+
+def scenario_problem(scenario: formulations.Scenario, options: Mapping[str, Any], seed: int | None) -> Problem:
+    """``scenario.build(options, seed)``, once per process (:data:`PROBLEMS`); a failed build is not kept."""
+    key = (scenario.name, options_json(options), seed if scenario.seeded else None)
+    problem = PROBLEMS.get(key)
+    if problem is None:
+        problem = PROBLEMS[key] = scenario.build(options, seed=seed)
+    return problem
+
+
+def _expansion_problem(spec: ScenarioSpec) -> Problem | None:
     """The problem solvers expand their options on (``fixed``: one run per mode); None for a
     scenario that does not build, a broken plugin or a builder whose problem fails its checks (its
     runs become error rows that say why, the other scenarios run). An unknown name, an unknown
     option, a value of the wrong type or a size over a limit is the user's: a ProblemError, raised."""
     try:
-        scenario = formulations.get(name)
+        scenario = formulations.get(spec.name)
     except ProblemPluginError:
         return None
-    scenario.check_options(options)
+    scenario.check_options(spec.options)
     try:
-        return scenario.build(options, seed=0)
+        return scenario_problem(scenario, spec.options, 0)
     except LimitError:
         raise
     except ProblemError:
         return None
 
 
-def spec_text(value: Any) -> str:
-    """An option value as the canonical spec writes it: booleans ``true``/``false``, a whole float
-    as an integer (``30``), another float in its shortest form without exponent padding
-    (``1e-6``), anything else as :func:`formulations.spec.option_text` writes it."""
-    if isinstance(value, float) and math.isfinite(value):
-        if value.is_integer() and abs(value) < 1e15:
-            return str(int(value))
-        return re.sub(r"e\+?(-?)0*(\d)", r"e\1\2", repr(value))
-    return option_text(value)
+spec_text = canonical_text
+"""An option value as the canonical spec writes it (:func:`formulations.spec.canonical_text`)."""
 
 
 def canonical_options(solver: str | type[solvers.Solver], options: Mapping[str, Any]) -> dict[str, Any]:
-    """One configuration, one spelling: ``options`` read into the solver's typed options (defaults
-    filled, presets expanded), then written back as the options that differ from the defaults
-    (:meth:`~solvers.Solver.options_json`), each value as a spec writes it (:func:`spec_text`).
-    ``sur``, ``sur[preset=fast]`` and ``sur[max_iter=3000]`` are all ``{}``; ``sur[preset=paper]``
-    stays ``{"preset": "paper"}``. Options the solver refuses, a solver that does not load or
-    construct, and a form that would not construct the same typed options again are kept as given
-    (the run's row then says what is wrong)."""
-    try:
-        cls = solvers.get(solver)
-        given = cls(**options)
-        minimal = json.loads(given.options_json())
-        canonical = {str(k): spec_text(v) for k, v in minimal.items()}
-        if cls(**canonical).options == given.options:
-            return canonical
-    except Exception:  # noqa: BLE001 - the run reports it; identity falls back to the options as given
-        pass
-    return dict(options)
+    """One configuration, one spelling: the canonical options of :class:`~solvers.SolverSpec`
+    (``sur``, ``sur[preset=fast]`` and ``sur[max_iter=3000]`` are all ``{}``; ``sur[preset=paper]``
+    stays ``{"preset": "paper"}``; options the solver refuses are kept as given)."""
+    return dict(SolverSpec.of(solver, options).options)
 
 
 def options_column(solver: str, options: Mapping[str, Any]) -> str:
-    """The ``options`` column of a run of ``solver`` with ``options``: the options that differ from
-    the defaults as canonical JSON (:meth:`~solvers.Solver.options_json`), the same whether the
-    run finished or not; the options as given (JSON) where the solver does not construct."""
-    try:
-        return solvers.get(solver)(**options).options_json()
-    except Exception:  # noqa: BLE001 - a broken or refusing solver: its row says why
-        return json.dumps(dict(options), sort_keys=True, default=str)
+    """The ``options`` column of a run of ``solver`` with ``options`` (:attr:`~solvers.SolverSpec.options_json`)."""
+    return SolverSpec.of(solver, options).options_json
 
 
 def _int_or_none(text: Any) -> int | None:
@@ -179,39 +201,45 @@ def _int_or_none(text: Any) -> int | None:
         return None  # not a number: the solver's own check names it
 
 
+def _solver_spec(spec: str | SolverSpec) -> SolverSpec:
+    """A SolverSpec as it is, or read from ``NAME[k=v,...]``; an unknown name or a malformed spec
+    raises SolverError (a broken plugin and refused options become error rows)."""
+    spec = spec if isinstance(spec, SolverSpec) else SolverSpec.parse(spec)
+    if spec.solver_class is None and spec.error is not None and not spec.broken:
+        raise spec.error
+    return spec
+
+
+def _variants(spec: SolverSpec, problem: Problem | None) -> list[SolverSpec]:
+    """The configurations one solver spec stands for on ``problem`` (:meth:`~solvers.Solver.expand_options`)."""
+    if spec.solver_class is None or problem is None:
+        return [spec]
+    given = dict(spec.given)
+    options = spec.solver_class.expand_options(problem, given)
+    return [spec if dict(v) == given else SolverSpec.of(spec.name, v) for v in options]
+
+
 def expand(
     scenarios: Sequence[ScenarioEntry],
-    solver_specs: Sequence[str],
+    solver_specs: Sequence[str | SolverSpec],
     mode: str = "closed_loop",
     seeds: Iterable[int] = (0,),
 ) -> list[Case]:
-    """All cases of a matrix, each solver's options in canonical form (:func:`canonical_options`:
+    """All cases of a matrix, each solver's options in canonical form (:class:`~solvers.SolverSpec`:
     one configuration however it is spelled is one case); unknown scenario or solver names raise
     (ProblemError / SolverError)."""
     if mode not in MODES:
         raise ProblemError(f"mode: unknown mode {mode!r} (known: {', '.join(MODES)})")
-    parsed = []
-    for spec in solver_specs:
-        name, options = solvers.parse_spec(spec)
-        try:
-            cls = solvers.get(name)
-        except PluginError:  # registered but broken: run_case makes it an error row
-            cls = None
-        parsed.append((name, options, cls))
+    specs = [_solver_spec(spec) for spec in solver_specs]
     seeds = list(seeds)
     cases = []
     for entry in scenarios:
-        scenario, scenario_options = _scenario_entry(entry)
-        problem = _expansion_problem(scenario, scenario_options)
-        for name, options, cls in parsed:
+        scenario = _scenario_spec(entry)
+        problem = _expansion_problem(scenario)
+        for spec in specs:
             if problem is not None:  # a graph this machine cannot hold: refused before any run
-                check_nlp_memory(problem, _int_or_none(options.get("substeps")))
-            variants = [dict(options)] if cls is None or problem is None else cls.expand_options(problem, options)
-            if cls is not None:  # one configuration, one run id: `sur` and `sur[preset=fast]` are one case
-                variants = [canonical_options(cls, v) for v in variants]
-            cases += [
-                Case(scenario, name, dict(v), mode, seed, dict(scenario_options)) for v in variants for seed in seeds
-            ]
+                check_nlp_memory(problem, _int_or_none(spec.given.get("substeps")))
+            cases += [Case.of(scenario, v, mode, seed) for v in _variants(spec, problem) for seed in seeds]
     unique = {c.run_id: c for c in cases}  # a case asked for twice runs once
     return list(unique.values())
 
@@ -255,10 +283,11 @@ def stored_identities(rows: pd.DataFrame, run_ids: set[str]) -> set[str]:
 
 
 def build_problem(case: Case) -> Problem:
-    """The case's problem with its options; a seeded scenario (a generated one) is built with the
-    case's seed unless its options give one. A ProblemError names the scenario and its options."""
+    """The case's problem with its options, built once per process (:func:`scenario_problem`); a
+    seeded scenario (a generated one) is built with the case's seed unless its options give one. A
+    ProblemError names the scenario and its options."""
     try:
-        return formulations.get(case.scenario).build(case.scenario_options, seed=case.seed)
+        return scenario_problem(formulations.get(case.scenario), case.scenario_options, case.seed)
     except ProblemPluginError:
         raise  # it names the scenario, its options and where it comes from
     except ProblemError as exc:
@@ -277,10 +306,10 @@ def base_row(case: Case) -> dict:
     return {
         "problem": _family(case.scenario),
         "scenario": case.scenario,
-        "scenario_options": options_json(case.scenario_options),
+        "scenario_options": case.scenario_spec.options_json,
         "problem_fingerprint": "",
         "solver": case.solver,
-        "options": options_column(case.solver, case.options),
+        "options": case.solver_spec.options_json,
         "mode": case.mode,
         "seed": case.seed,
         "version": package_version(),
@@ -323,7 +352,7 @@ def run_case(case: Case, problem: Problem | None = None) -> tuple[dict, pd.DataF
         availability = solvers.availability(case.solver)  # PluginError if it fails to load or available() raises
         if not availability:
             raise solvers.SolverError(f"{case.solver} is unavailable here: {availability.value}")
-        solver = solvers.create(case.solver, **case.options)  # PluginError if its __init__ raises
+        solver = case.solver_spec.solver()  # PluginError if its __init__ raised
         if not getattr(solver.capabilities, case.mode):
             raise solvers.SolverError(f"{case.solver} does not run {case.mode.replace('_', ' ')} (its capabilities)")
         if problem.free_end_time is not None and not solver.capabilities.free_end_time:

@@ -20,8 +20,10 @@ the file, the key and what is wrong, before anything runs.
 
 from __future__ import annotations
 
+import contextlib
+import contextvars
 import math
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from importlib import resources
 from pathlib import Path
@@ -32,7 +34,8 @@ import solvers
 from formulations.errors import MiocpBenchError
 from formulations.problem import ProblemError
 from formulations.registry import ProblemPluginError
-from formulations.spec import SpecError, check_finite, check_option_key, spec_label, split_top_level
+from formulations.spec import ScenarioSpec, SpecError, check_finite, check_option_key, spec_label, split_top_level
+from solvers import SolverSpec
 
 from .inputs import InputError, loads_toml, read_text
 from .simulate import MODES
@@ -60,17 +63,18 @@ class SuiteError(MiocpBenchError, ValueError):
     """A malformed suite (file or command-line selection); the message names the field."""
 
 
-ScenarioEntry = tuple[str, dict[str, Any]]
+ScenarioEntry = ScenarioSpec
 """A scenario name (registered, a template's instance, or ``module:function``) with its options,
-checked against its builder and converted to the parameter types."""
+checked against its builder and converted to the parameter types (it unpacks as ``(name, options)``)."""
 
 
 @dataclass(frozen=True)
 class Matrix:
-    """One block of a suite: every scenario x every solver spec, in one mode."""
+    """One block of a suite: every scenario x every solver spec, in one mode (each spec read once,
+    where the suite was: its TOML, the command line, a stored plan)."""
 
-    scenarios: tuple[ScenarioEntry, ...]
-    solvers: tuple[str, ...]
+    scenarios: tuple[ScenarioSpec, ...]
+    solvers: tuple[SolverSpec, ...]
     mode: str = "closed_loop"
 
     @property
@@ -92,13 +96,15 @@ class Suite:
 
     def select(
         self,
-        scenarios: Sequence[ScenarioEntry] = (),
-        solver_specs: Sequence[str] = (),
+        scenarios: Sequence[ScenarioSpec] = (),
+        solver_specs: Sequence[SolverSpec | str] = (),
         mode: str | None = None,
         repetitions: int | None = None,
         timeout_s: float | None = None,
     ) -> Suite:
-        """The suite with command-line selections applied to every matrix (empty = keep the suite's)."""
+        """The suite with command-line selections applied to every matrix (empty = keep the suite's);
+        a solver spec given as text is read (and checked) here."""
+        solver_specs = [check_solver_spec(spec, "--solver") for spec in solver_specs]
         matrices = tuple(
             Matrix(tuple(scenarios) or m.scenarios, tuple(solver_specs) or m.solvers, mode or m.mode)
             for m in self.matrices
@@ -151,7 +157,7 @@ def scenario_entry(name: str, options: Mapping[str, Any], where: str) -> Scenari
         scenario = formulations.get(name)
     except ProblemPluginError:
         _check_finite(options, where)
-        return name, options
+        return ScenarioSpec(name, options)
     except ProblemError as exc:
         raise SuiteError(f"{where}: {exc}") from None
     try:
@@ -159,7 +165,7 @@ def scenario_entry(name: str, options: Mapping[str, Any], where: str) -> Scenari
     except ProblemError as exc:
         raise SuiteError(f"{where}: {exc}") from None
     _check_finite({k: v for k, v in checked.items() if k not in scenario.parameters}, where)
-    return name, checked
+    return ScenarioSpec(name, checked)
 
 
 def _check_finite(options: Mapping[str, Any], where: str) -> None:
@@ -226,11 +232,11 @@ def scenarios_of_problems(problems: Iterable[str], where: str = "problems") -> t
     return unique_entries(out)
 
 
-def unique_entries(entries: Iterable[ScenarioEntry]) -> tuple[ScenarioEntry, ...]:
+def unique_entries(entries: Iterable[ScenarioSpec]) -> tuple[ScenarioSpec, ...]:
     """Entries in order, each (name, options) once."""
-    seen: dict[str, ScenarioEntry] = {}
-    for name, options in entries:
-        seen.setdefault(spec_label(name, options), (name, options))
+    seen: dict[str, ScenarioSpec] = {}
+    for entry in entries:
+        seen.setdefault(entry.label, entry)
     return tuple(seen.values())
 
 
@@ -263,14 +269,8 @@ def plain_value(value: Any, depth: int = 0) -> bool:
 
 
 def solver_spec(name: str, options: Mapping[str, Any]) -> str:
-    """``NAME[k=v,...]`` from a name and options (the form the CLI and Case use)."""
-    if not options:
-        return name
-    return f"{name}[{','.join(f'{k}={_option_text(v)}' for k, v in options.items())}]"
-
-
-def _option_text(value: Any) -> str:
-    return str(value).lower() if isinstance(value, bool) else str(value)
+    """``NAME[k=v,...]`` from a name and options: :func:`formulations.spec.spec_label`."""
+    return spec_label(name, options)
 
 
 def _injects(value: str) -> bool:
@@ -281,10 +281,11 @@ def _injects(value: str) -> bool:
         return True
 
 
-def table_solver_spec(name: str, options: Any, where: str) -> str:
-    """The spec ``NAME[k=v,...]`` of a solver given as a name and a table of options (a suite's
-    TOML, a stored plan), once the table is checked (:func:`option_table`) and no value would
-    read back as more than one option."""
+def table_solver_spec(name: str, options: Any, where: str) -> SolverSpec:
+    """The checked spec of a solver given as a name and a table of options (a suite's TOML, a
+    stored plan): the table checked (:func:`option_table`), no value that would read back as more
+    than one option in its label ``NAME[k=v,...]``, and the solver's own checks
+    (:func:`check_solver_spec`)."""
     options = option_table(options, f"{where}.options", scalars=True)
     for key, value in options.items():
         if isinstance(value, str) and _injects(value):
@@ -292,29 +293,54 @@ def table_solver_spec(name: str, options: Any, where: str) -> str:
                 f"{where}.options.{key}: {value!r} would split into more options in the spec "
                 f"{name}[{key}=...]; a value holds no ',' '[' ']' outside parentheses"
             )
-    return solver_spec(name, options)
+    return check_solver_spec(read_solver_spec(name, options), where)
 
 
-def _solver_entry(entry: Any, where: str) -> str:
+def _solver_entry(entry: Any, where: str) -> SolverSpec:
     if isinstance(entry, str):
-        spec = entry
-    elif isinstance(entry, dict):
-        spec = table_solver_spec(*_table_entry(entry, where), where)
-    else:
-        raise SuiteError(f"{where}: must be 'NAME[k=v,...]' or {{ name = ..., options = {{...}} }}, got {entry!r}")
-    check_solver_spec(spec, where)
+        return check_solver_spec(entry, where)
+    if isinstance(entry, dict):
+        return table_solver_spec(*_table_entry(entry, where), where)
+    raise SuiteError(f"{where}: must be 'NAME[k=v,...]' or {{ name = ..., options = {{...}} }}, got {entry!r}")
+
+
+def check_solver_spec(spec: str | SolverSpec, where: str) -> SolverSpec:
+    """A solver spec (read here if given as text) that names a registered solver (or module:Class)
+    with options it knows; a SuiteError naming ``where`` otherwise. A registered plugin that is
+    broken passes: it becomes its own error row, not a malformed suite."""
+    if not isinstance(spec, SolverSpec):
+        try:
+            spec = read_solver_spec(*solvers.parse_spec(spec))
+        except solvers.SolverError as exc:
+            raise SuiteError(f"{where}: {exc}") from None
+    if spec.error is not None and not spec.broken:
+        raise SuiteError(f"{where}: {spec.error}")
     return spec
 
 
-def check_solver_spec(spec: str, where: str) -> None:
-    """A solver spec that names a registered solver (or module:Class) with options it knows."""
+_READ: contextvars.ContextVar[dict | None] = contextvars.ContextVar("solver_specs_read", default=None)
+
+
+@contextlib.contextmanager
+def reading_once() -> Iterator[None]:
+    """Within it (one command's reading of its suite and arguments), a solver written the same way
+    twice, e.g. in the suite and in ``--solver``, is read (and constructed) once."""
+    token = _READ.set({})
     try:
-        name, options = solvers.parse_spec(spec)
-        solvers.create(name, **options)
-    except solvers.registry.PluginError:
-        return  # registered but broken: it becomes its own error row, not a malformed suite
-    except solvers.SolverError as exc:
-        raise SuiteError(f"{where}: {exc}") from None
+        yield
+    finally:
+        _READ.reset(token)
+
+
+def read_solver_spec(name: str, options: Mapping[str, Any]) -> SolverSpec:
+    """:meth:`solvers.SolverSpec.of`, once per spelling inside :func:`reading_once`."""
+    read = _READ.get()
+    if read is None:
+        return SolverSpec.of(name, options)
+    key = (name, tuple(sorted((str(k), repr(v)) for k, v in options.items())))  # 1, 1.0, "1" stay apart
+    if key not in read:
+        read[key] = SolverSpec.of(name, options)
+    return read[key]
 
 
 def _matrix(block: Any, where: str) -> Matrix:

@@ -19,13 +19,10 @@ import signal
 import subprocess
 import sys
 from pathlib import Path
-from typing import IO, Any
+from typing import IO
 
 PARENT_ENV = "MIOCP_BENCH_PARENT_PID"
 """The suite process that started this worker (set by benchmark.executor)."""
-PROBLEMS: dict[tuple[str, str], Any] = {}
-"""Problems built before this process was forked (by the fork server), by scenario and options
-(canonical JSON); a run of such a scenario starts from a copy of its problem instead of building it."""
 
 
 def die_with_parent(parent: int | None = None) -> None:
@@ -42,15 +39,15 @@ def die_with_parent(parent: int | None = None) -> None:
 
 
 def run_folder(folder: str | os.PathLike) -> int:
-    """Run the case of ``folder/case.json`` and write its trajectory, then its row; returns 0."""
-    from formulations.spec import options_json
-
+    """Run the case of ``folder/case.json`` and write its trajectory, then its row; returns 0. A
+    problem the fork server built before this process was forked is used as it is
+    (:data:`benchmark.runner.PROBLEMS`); the solver is constructed once, for the case's spec."""
     from .runner import Case, run_case
     from .storage import atomic_write_text, json_default, write_parquet_atomic
 
     path = Path(folder)
     case = Case(**json.loads((path / "case.json").read_text(encoding="utf-8")))
-    row, frame = run_case(case, PROBLEMS.get((case.scenario, options_json(case.scenario_options))))
+    row, frame = run_case(case)
     if frame is not None:
         write_parquet_atomic(path / "trajectory.parquet", frame)
     atomic_write_text(path / "row.json", json.dumps(row, default=json_default))

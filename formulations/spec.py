@@ -5,7 +5,13 @@ values stay strings until :func:`convert` turns them into the type of the option
 builder's parameter annotation, a solver's Options field). A value may hold brackets and commas
 inside parentheses or brackets, e.g. ``starts_m=((0, 0), (1, 1))``: the split is at top-level
 commas only. :func:`spec_label` writes the canonical form (keys sorted), which names a
-configuration in tables and in the run's identity.
+configuration in tables, :func:`canonical_text` an option value as the run's identity holds it and
+:func:`options_json` options as the results columns store them: the one writer of each.
+
+A spec is read once, where it enters (a command-line argument, a suite's TOML table, a stored
+plan's or run's case), into a :class:`Spec` (its name and options, its label and JSON), and carried
+from there: :class:`ScenarioSpec` (options checked against the builder) here, ``SolverSpec`` (the
+solver's typed options) in :mod:`solvers.spec`.
 
 Every source of options (a spec on the command line, a suite's TOML table, a stored plan) goes
 through the same checks here: option keys are identifiers (:func:`check_option_key`), values are
@@ -19,7 +25,8 @@ import ast
 import json
 import math
 import re
-from collections.abc import Mapping
+from collections.abc import Iterator, Mapping
+from dataclasses import dataclass, field
 from typing import Any, Literal
 
 from .errors import MiocpBenchError
@@ -124,6 +131,51 @@ def spec_label(name: str, options: Mapping[str, Any] | None = None) -> str:
 def options_json(options: Mapping[str, Any]) -> str:
     """Options as canonical JSON (keys sorted), as the results columns store them."""
     return json.dumps(dict(options), sort_keys=True, default=str)
+
+
+def canonical_text(value: Any) -> str:
+    """An option value as a run's identity holds it: booleans ``true``/``false``, a whole float
+    as an integer (``30``), another float in its shortest form without exponent padding
+    (``1e-6``), anything else as :func:`option_text` writes it; so ``30``, ``30.0`` and ``3e1``
+    are one value."""
+    if isinstance(value, float) and math.isfinite(value):
+        if value.is_integer() and abs(value) < 1e15:
+            return str(int(value))
+        return re.sub(r"e\+?(-?)0*(\d)", r"e\1\2", repr(value))
+    return option_text(value)
+
+
+@dataclass(frozen=True)
+class Spec:
+    """``NAME`` or ``NAME[key=value,...]`` read: a name and its options. It unpacks as
+    ``(name, options)``, as the pairs it replaces did; ``label`` and ``options_json`` write it."""
+
+    name: str
+    options: Mapping[str, Any] = field(default_factory=dict, hash=False)
+
+    @classmethod
+    def parse(cls, text: str, kind: str = "spec") -> Spec:
+        """The spec of ``text`` with its options as strings (a SpecError naming ``kind`` if malformed)."""
+        return cls(*parse_spec(text, kind))
+
+    @property
+    def label(self) -> str:
+        """``name[k=v,...]`` (keys sorted; plain ``name`` without options): :func:`spec_label`."""
+        return spec_label(self.name, self.options)
+
+    @property
+    def options_json(self) -> str:
+        """The options as canonical JSON: :func:`options_json`."""
+        return options_json(self.options)
+
+    def __iter__(self) -> Iterator[Any]:
+        return iter((self.name, self.options))
+
+
+class ScenarioSpec(Spec):
+    """A scenario with its options checked against its builder and converted to the parameter types
+    (:meth:`formulations.registry.Scenario.check_options`); ``options_json`` is the results'
+    ``scenario_options`` column and ``label`` (``scenario[k=v,...]``) names it in tables."""
 
 
 # --------------------------------------------------------------------------- typed values

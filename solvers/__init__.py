@@ -2,6 +2,7 @@
 
 from .base import STATUSES, Availability, Capabilities, Compiled, Solution, Solver, SolverError
 from .registry import PluginError, availability, create, get, load_all, names, parse_spec
+from .spec import SolverSpec
 
 __all__ = [
     "STATUSES",
@@ -11,6 +12,7 @@ __all__ = [
     "Solution",
     "Solver",
     "SolverError",
+    "SolverSpec",
     "PluginError",
     "availability",
     "create",

@@ -11,6 +11,7 @@ Solver classes are accepted too.
 from __future__ import annotations
 
 import warnings
+from collections.abc import Mapping
 from functools import lru_cache
 from importlib.metadata import entry_points
 from typing import Any
@@ -114,6 +115,12 @@ def create(name: str | type[Solver], /, **options: Any) -> Solver:
     cls = get(name)
     label = _label(name, cls)
     _available(cls, label)
+    return construct(cls, label, options)
+
+
+def construct(cls: type[Solver], label: str, options: Mapping[str, Any]) -> Solver:
+    """``cls(**options)``: a SolverError from the constructor stays one (the user's), anything else
+    it raises is a PluginError naming ``label`` (the plugin's)."""
     try:
         return cls(**options)
     except SolverError:

@@ -395,7 +395,7 @@ def test_builtin_suites_are_declared_in_toml_and_load():
     assert {"paper", "mixed-integer"} <= set(builtin_suites())
     paper = builtin_suite("paper")
     assert paper.matrices[0].scenario_names == ("nsb_static", "nsb_dynamic")
-    assert paper.matrices[0].solvers == ("sur", "logic") and paper.matrices[0].mode == "closed_loop"
+    assert [s.label for s in paper.matrices[0].solvers] == ["sur", "logic"] and paper.matrices[0].mode == "closed_loop"
 
 
 def test_results_columns_are_the_contract_plus_run_id(fault_run):

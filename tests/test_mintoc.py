@@ -19,7 +19,6 @@ from scipy.integrate import solve_ivp
 from scipy.optimize import least_squares
 
 import formulations
-import solvers
 from benchmark.metrics import metrics
 from benchmark.simulate import open_loop
 from benchmark.suite import builtin_suite
@@ -207,7 +206,7 @@ def test_the_suite_covers_every_mintoc_problem_with_known_solvers():
     scenarios = {s for m in suite.matrices for s in m.scenario_names}
     assert scenarios == set(MINTOC_SCENARIOS)
     assert all(m.mode == "open_loop" for m in suite.matrices)
-    names = {solvers.parse_spec(spec)[0] for m in suite.matrices for spec in m.solvers}
+    names = {spec.name for m in suite.matrices for spec in m.solvers}
     assert names == {"sur", "cia", "sto", "bnb", "bonmin", "scip"}  # highs: no mintOC model is linear
     text = resources.files("benchmark").joinpath("suites", "mintoc.toml").read_text(encoding="utf-8")
     assert tomllib.loads(text)["timeout_s"] > 0

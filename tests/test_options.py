@@ -75,3 +75,33 @@ def test_a_backend_built_on_the_relaxed_nlp_uses_the_options_discretisation():
     assert own._phi.name() == f"phi_{problem.integrator}{problem.substeps}"  # the problem's own
     assert finer._phi.name() == "phi_rk43"
     assert own.expressions["g"].numel() == finer.expressions["g"].numel()  # the same rows
+
+
+def _sur_option_table() -> list[list[str]]:
+    """The rows of docs/fast_mpc.md's table of sur's options: option names, default, paper, meaning."""
+    from pathlib import Path
+
+    text = (Path(__file__).resolve().parents[1] / "docs" / "fast_mpc.md").read_text(encoding="utf-8")
+    section = text.split("## Options of `sur`", 1)[1].split("\n## ", 1)[0]
+    rows = [line.strip().strip("|").split(" | ") for line in section.splitlines() if line.startswith("| `")]
+    return [[cell.strip() for cell in row] for row in rows]
+
+
+def test_the_docs_table_of_surs_options_is_its_options_dataclass():
+    """Every field of SurOptions once in docs/fast_mpc.md, with its default and the paper preset's
+    value as the dataclass and PRESETS have them (a new option fails here until it is documented)."""
+    from formulations.spec import canonical_text
+    from solvers.backends.sur import SurOptions, SurSolver
+
+    default, paper = SurOptions(), SurSolver.typed_options({"preset": "paper"})
+    named: list[str] = []
+    for names, fast, preset, meaning in _sur_option_table():
+        fields = [n.strip().strip("`") for n in names.split(",")]
+        named += fields
+        assert meaning, names
+        if len(fields) > 1:  # the inherited ones, the same in both presets
+            assert (fast, preset) == ("as before", "as before"), names
+            continue
+        assert fast == canonical_text(getattr(default, fields[0])), fields[0]
+        assert preset in ("–", canonical_text(getattr(paper, fields[0]))), fields[0]
+    assert sorted(named) == sorted(f.name for f in dataclasses.fields(SurOptions))

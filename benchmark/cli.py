@@ -25,6 +25,7 @@ import solvers
 from formulations.errors import MiocpBenchError
 from formulations.problem import ProblemError
 from formulations.registry import ProblemPluginError
+from formulations.spec import ScenarioSpec
 from solvers.base import SolverError
 
 from .executor import DaskExecutor, LocalExecutor, SchedulerError, run_cases
@@ -34,7 +35,8 @@ from .lock import FolderBusy, FolderLock
 from .metadata import invocation, now_iso, problem_fingerprints, record
 from .plan import PLAN_FILE, RunPlan
 from .progress import Progress
-from .runner import Case, build_problem, canonical_options, file_name_part, run_case, stored_identities
+from .runner import Case, build_problem, file_name_part, run_case, stored_identities
+from .scenario_record import built_records
 from .show import describe
 from .simulate import MODES
 from .storage import CorruptResults, ResultsStore, atomic_write_text, check_folder, json_default, normalise
@@ -44,6 +46,7 @@ from .suite import (
     builtin_suites,
     check_solver_spec,
     load_suite,
+    reading_once,
     scenario_entries,
     scenario_entry,
     scenarios_of_problems,
@@ -206,26 +209,31 @@ def _plan(args: argparse.Namespace) -> RunPlan:
     if args.timeout is not None and not (math.isfinite(args.timeout) and args.timeout > 0):
         raise UsageError(f"--timeout: must be a positive number of seconds, got {args.timeout}")
     try:
-        if args.resume and not any(getattr(args, k) for k in SELECTION):
-            plan = RunPlan.read(directory, argv)
-            if args.timeout is not None:
-                plan.suite = plan.suite.select(timeout_s=args.timeout)
-            return plan
-        if args.suite and args.config:
-            raise UsageError("--suite and --config both choose the suite; give one")
-        suite = load_suite(args.config) if args.config else builtin_suite(args.suite or "paper")
-        scenarios = [
-            *scenario_entries(args.scenario or [], "--scenario"),
-            *scenarios_of_problems(args.problem or [], "--problem"),
-        ]
-        for spec in args.solver or []:
-            check_solver_spec(spec, "--solver")
-        suite = suite.select(scenarios, args.solver or (), args.mode, args.repetitions, args.timeout)
-        if not (args.suite or args.config) and (scenarios or args.solver):
-            suite = replace(suite, name=SELECTION_SUITE, description="a selection on the command line")
-        return RunPlan.of_suite(suite, directory, bool(args.resume), argv)
+        with reading_once():  # a solver in the suite and in --solver is read once
+            return _read_plan(args, directory, argv)
     except (ProblemError, SolverError, SuiteError, InputError) as exc:
         raise UsageError(str(exc)) from None
+
+
+def _read_plan(args: argparse.Namespace, directory: Path, argv: list[str]) -> RunPlan:
+    """The plan of the arguments, once they are checked (:func:`_plan`)."""
+    if args.resume and not any(getattr(args, k) for k in SELECTION):
+        plan = RunPlan.read(directory, argv)
+        if args.timeout is not None:
+            plan.suite = plan.suite.select(timeout_s=args.timeout)
+        return plan
+    if args.suite and args.config:
+        raise UsageError("--suite and --config both choose the suite; give one")
+    suite = load_suite(args.config) if args.config else builtin_suite(args.suite or "paper")
+    scenarios = [
+        *scenario_entries(args.scenario or [], "--scenario"),
+        *scenarios_of_problems(args.problem or [], "--problem"),
+    ]
+    solver_specs = [check_solver_spec(spec, "--solver") for spec in args.solver or []]
+    suite = suite.select(scenarios, solver_specs, args.mode, args.repetitions, args.timeout)
+    if not (args.suite or args.config) and (scenarios or args.solver):
+        suite = replace(suite, name=SELECTION_SUITE, description="a selection on the command line")
+    return RunPlan.of_suite(suite, directory, bool(args.resume), argv)
 
 
 def _executor(args: argparse.Namespace) -> LocalExecutor | DaskExecutor:
@@ -338,7 +346,7 @@ def _execute(args: argparse.Namespace, plan: RunPlan, executor, store: ResultsSt
         len(plan.cases) - len(todo),
     )
     plan.write()
-    record(plan.directory, current)
+    record(plan.directory, current, scenarios=built_records(plan.cases))  # the report reads them, builds nothing
     log = _suite_log(plan.directory, plan.suite.name)
     log.info(
         "%s: %d cases, %d already stored, %d to run on %s",
@@ -414,33 +422,31 @@ SOLVE_COLUMNS = [
 ]
 
 
-def _solve_scenario(args: argparse.Namespace) -> tuple[str, dict]:
+def _solve_scenario(args: argparse.Namespace) -> ScenarioSpec:
     """The scenario ``solve`` runs: ``--scenario`` (checked to belong to ``--problem`` if both are
     given), else the first scenario of the ``--problem`` family; options from the spec, --N and
     --integrator."""
     if not args.problem and not args.scenario:
         raise UsageError("solve: give --problem or --scenario")
-    family = []
-    if args.problem:
-        family = [name for name, _ in scenarios_of_problems([args.problem], "--problem")]
+    family = scenarios_of_problems([args.problem], "--problem") if args.problem else ()
     if args.scenario:
-        name, options = scenario_entries([args.scenario], "--scenario")[0]
-        if family and name not in family:
-            raise UsageError(f"unknown scenario {name!r} of problem {args.problem!r} (known: {', '.join(family)})")
+        spec = scenario_entries([args.scenario], "--scenario")[0]
+        known = [s.name for s in family]
+        if known and spec.name not in known:
+            raise UsageError(f"unknown scenario {spec.name!r} of problem {args.problem!r} (known: {', '.join(known)})")
     else:
-        name, options = scenarios_of_problems([args.problem], "--problem")[0]
+        spec = family[0]
     extra = {k: v for k, v in (("n_intervals", args.n_intervals), ("integrator", args.integrator)) if v is not None}
-    return scenario_entry(name, {**options, **extra}, "--N/--integrator" if extra else "--scenario")
+    return scenario_entry(spec.name, {**spec.options, **extra}, "--N/--integrator") if extra else spec
 
 
 def _cmd_solve(args: argparse.Namespace) -> int:
     try:
-        scenario, scenario_options = _solve_scenario(args)
-        name, options = solvers.parse_spec(args.solver)
-        check_solver_spec(args.solver, "--solver")
+        scenario = _solve_scenario(args)
+        solver = check_solver_spec(args.solver, "--solver")
     except (ProblemError, SolverError, SuiteError) as exc:
         raise UsageError(str(exc)) from None
-    case = Case(scenario, name, canonical_options(name, options), "open_loop", 0, scenario_options)
+    case = Case.of(scenario, solver, "open_loop", 0)
     try:
         problem = build_problem(case)
     except ProblemPluginError:

@@ -7,6 +7,8 @@ not know —, ``scheduler``, ``suite``), and every invocation into the folder (f
 in ``invocations``. The report prints them. ``problem_fingerprints`` is the folder's, not an
 invocation's: per scenario (its label, ``scenario[k=v]``) and seed, the ``problem_fingerprint`` of
 the problem its stored runs solved (:func:`problem_fingerprints`), as of the latest invocation's end.
+``scenarios`` is the folder's too: per scenario label, what the report draws of it
+(:mod:`benchmark.scenario_record`), recorded by the invocation that built its problem for the plan.
 """
 
 from __future__ import annotations
@@ -95,21 +97,26 @@ def problem_fingerprints(rows: pd.DataFrame) -> dict[str, dict[str, str]]:
     }
 
 
-def record(directory: str | os.PathLike, current: dict, problems: dict | None = None) -> None:
-    """Write ``current`` as the latest invocation of the folder, keeping earlier ones, and
-    ``problems`` as the folder's ``problem_fingerprints`` (None: keep the file's)."""
+def record(
+    directory: str | os.PathLike, current: dict, problems: dict | None = None, scenarios: dict | None = None
+) -> None:
+    """Write ``current`` as the latest invocation of the folder, keeping earlier ones, ``problems``
+    as the folder's ``problem_fingerprints`` (None: keep the file's) and ``scenarios`` (records of
+    :mod:`benchmark.scenario_record` by scenario label) over the file's."""
     path = Path(directory) / "metadata.json"
     try:  # the store checked the file when it opened the folder (benchmark.storage.inspect_folder)
         before = loads_json(read_text(path, "metadata", folder=directory), str(path)) if path.exists() else {}
         earlier = before.get("invocations", [])
         kept = before.get("problem_fingerprints")
+        drawn = before.get("scenarios")
     except (InputError, AttributeError):
-        earlier, kept = [], None
+        earlier, kept, drawn = [], None, None
     earlier = [
         inv
         for inv in earlier
         if inv.get("started_at") != current["started_at"] or inv.get("command") != current["command"]
     ]
     problems = problems if problems is not None else kept if isinstance(kept, dict) else {}
-    document = {**current, "problem_fingerprints": problems, "invocations": [*earlier, current]}
+    drawn = {**(drawn if isinstance(drawn, dict) else {}), **(scenarios or {})}
+    document = {**current, "problem_fingerprints": problems, "scenarios": drawn, "invocations": [*earlier, current]}
     atomic_write_text(path, json.dumps(document, indent=2) + "\n")

@@ -294,12 +294,13 @@ def _fill_problem(results: pd.DataFrame) -> pd.DataFrame:
 
 
 def _section_blocks(
-    rows: pd.DataFrame, directory: Path, problem: str, mode: str
+    rows: pd.DataFrame, directory: Path, problem: str, mode: str, record: dict | None = None
 ) -> tuple[list[Block], list[str], ScenarioInfo]:
-    """The figure blocks and notes of one section's rows (a few representatives' figures for many runs)."""
+    """The figure blocks and notes of one section's rows (a few representatives' figures for many
+    runs); ``record`` is what the runs stored of the scenario (None: the problem is built here)."""
     chosen, many = many_runs.representatives(rows)  # many runs: figures of a few, the rest summarised
     runs = load_runs(chosen, directory)
-    info = scenario_info(str(rows["scenario"].iloc[0]), str(rows["scenario_options"].iloc[0]))
+    info = scenario_info(str(rows["scenario"].iloc[0]), str(rows["scenario_options"].iloc[0]), record)
     if not any(r.frame is not None for r in runs):
         blocks = []
     elif mode == "open_loop":
@@ -324,11 +325,16 @@ def _section_blocks(
     return blocks, notes, info
 
 
-def sections(results: pd.DataFrame, directory: Path, export: Path | None = None) -> list[Section]:
+def sections(
+    results: pd.DataFrame, directory: Path, export: Path | None = None, scenarios: dict | None = None
+) -> list[Section]:
     """One section per (problem, scenario with its options, mode), in the order the rows were stored;
     with ``export``, each figure also as SVG and PDF in ``export/figures`` and each table as CSV and
-    LaTeX in ``export/tables`` (named by section anchor)."""
+    LaTeX in ``export/tables`` (named by section anchor). ``scenarios``: what the runs recorded of
+    each scenario, by label (default: read from the folder's metadata.json)."""
     out = []
+    if scenarios is None:
+        scenarios = run_metadata(directory, results).scenarios
     results = _fill_problem(results)
     for k, ((problem, scenario, mode), rows) in enumerate(
         results.groupby(["problem", "scenario_label", "mode"], sort=False, dropna=False)
@@ -336,7 +342,7 @@ def sections(results: pd.DataFrame, directory: Path, export: Path | None = None)
         anchor = f"section-{k + 1}"
         token = _SECTION.set(None if export is None else (export / "figures", anchor))
         try:
-            blocks, notes, info = _section_blocks(rows, directory, str(problem), str(mode))
+            blocks, notes, info = _section_blocks(rows, directory, str(problem), str(mode), scenarios.get(scenario))
         finally:
             _SECTION.reset(token)
         table = summary_table(rows)
@@ -388,13 +394,14 @@ def render(directory: str | os.PathLike, output: str | os.PathLike | None = None
     results = load_results(directory)
     export = path.parent  # figures/ and tables/ beside the page
     with Exports(export):
+        meta = run_metadata(directory, results)
         html = (
             environment()
             .get_template("report.html.j2")
             .render(
-                meta=run_metadata(directory, results),
+                meta=meta,
                 overview=overview(results, export, directory) if len(results) else None,
-                sections=sections(results, directory, export),
+                sections=sections(results, directory, export, meta.scenarios),
             )
         )
         atomic_write_text(path, html)

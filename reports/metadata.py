@@ -3,7 +3,8 @@
 The harness writes ``DIR/metadata.json`` (keys: ``command``, ``started_at``, ``finished_at``,
 ``version``, ``machine`` {``cpu``, ``cores``, ``platform``, ``python``}, ``solver_versions``,
 ``jobs``, ``scheduler``, ``suite``, and ``invocations``: every run into the folder, resumes
-included; ``problem_fingerprints``, which the header does not show; see benchmark/metadata.py).
+included; ``problem_fingerprints``, which the header does not show, and ``scenarios``, what the
+figures draw of each scenario; see benchmark/metadata.py).
 Every key is optional: what the file does not say is filled from the results rows (version,
 start times) or from the machine rendering the report, and the header says which machine it
 describes.
@@ -43,6 +44,8 @@ class RunMetadata:
     suite: str = ""
     invocations: list[dict] = field(default_factory=list)
     """Earlier and later runs into the same folder (command, started_at, finished_at, jobs), when more than one."""
+    scenarios: dict[str, dict] = field(default_factory=dict)
+    """What the runs recorded of each scenario for the figures, by label (:mod:`benchmark.scenario_record`)."""
     directory: str = ""
     from_file: bool = False  # a readable metadata.json was found
     n_runs: int = 0
@@ -117,4 +120,7 @@ def run_metadata(directory: str | os.PathLike, rows: pd.DataFrame) -> RunMetadat
     meta.jobs = int(jobs) if isinstance(jobs, (int, float)) and not isinstance(jobs, bool) else None
     scheduler = data.get("scheduler")
     meta.scheduler = None if scheduler in (None, "") else str(scheduler)
+    scenarios = data.get("scenarios")
+    if isinstance(scenarios, dict):
+        meta.scenarios = {str(k): v for k, v in scenarios.items() if isinstance(v, dict)}
     return meta

@@ -1,19 +1,23 @@
 """What the figures need to know about a scenario, read from its problem definition.
 
-Obstacles, safe distance, sensing radius and reference trajectories come from
-``formulations.build(scenario).metadata`` (never copied numbers), so a scenario added later is
-drawn from its own definition. Everything is optional: a scenario that cannot be built, or whose
-metadata lacks a key, gets figures without that element.
+Obstacles, safe distance, sensing radius and reference trajectories come from the problem's
+``metadata`` (never copied numbers), so a scenario added later is drawn from its own definition:
+from the record a run stores of it (:mod:`benchmark.scenario_record`, ``metadata.json``
+``scenarios``), or, for a folder without one, from the problem built here. Everything is
+optional: a scenario that cannot be built, or whose metadata lacks a key, gets figures without
+that element.
 """
 
 from __future__ import annotations
 
 import json
-from collections.abc import Callable
-from dataclasses import dataclass, field
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field, replace
 from functools import lru_cache
 
 import numpy as np
+
+from benchmark.scenario_record import positive_number, reference_function, scenario_record
 
 
 @dataclass(frozen=True)
@@ -47,73 +51,52 @@ class ScenarioInfo:
     """(mode, what it means) for every mode that has a description, e.g. ("A", "obstacle avoidance > motion")."""
 
 
-def _mode_descriptions(problem) -> tuple[tuple[str, str], ...]:
-    seen: dict[str, str] = {}
-    for group in getattr(problem, "mode_groups", ()):
-        for mode, text in zip(group.modes, group.descriptions or ()):
-            if text:
-                seen.setdefault(str(mode), str(text))
-    return tuple(seen.items())
+def _lines(record: Mapping) -> Callable[[np.ndarray], np.ndarray] | None:
+    """The recorded straight-line references as ``t_s (n,) -> (n_robots, n, 2)``."""
+    lines = record.get("reference_lines")
+    if not isinstance(lines, Mapping):
+        return None
+    try:
+        start = np.asarray(lines["start_m"], float).reshape(-1, 2)
+        velocity = np.asarray(lines["velocity_mps"], float).reshape(-1, 2)
+    except (KeyError, TypeError, ValueError):
+        return None
+    return lambda t_s: start[:, None, :] + np.asarray(t_s, float)[None, :, None] * velocity[:, None, :]
 
 
-def _obstacles(metadata: dict) -> tuple[ObstacleInfo, ...]:
-    out = []
-    for item in metadata.get("obstacles") or ():
+def info_of_record(record: Mapping) -> ScenarioInfo:
+    """The report's view of a scenario from its record (:mod:`benchmark.scenario_record`, as a run
+    stores it in ``metadata.json``)."""
+    obstacles = []
+    for item in record.get("obstacles") or ():
         try:
-            if isinstance(item, dict):
-                position, velocity = item.get("position_m"), item.get("velocity_mps", (0.0, 0.0))
-            elif hasattr(item, "position_m"):
-                position, velocity = item.position_m, getattr(item, "velocity_mps", (0.0, 0.0))
-            else:
-                position, velocity = item
-            p, v = np.asarray(position, float).reshape(2), np.asarray(velocity, float).reshape(2)
+            x, y, vx, vy = (float(v) for v in item)
         except (TypeError, ValueError):
             continue
-        if np.isfinite(p).all() and np.isfinite(v).all():
-            out.append(ObstacleInfo((float(p[0]), float(p[1])), (float(v[0]), float(v[1]))))
-    return tuple(out)
+        obstacles.append(ObstacleInfo((x, y), (vx, vy)))
+    modes = [(str(m[0]), str(m[1])) for m in record.get("mode_descriptions") or () if len(m) == 2]
+    return ScenarioInfo(
+        safe_distance_m=positive_number(record.get("safe_distance_m")),
+        sensing_radius_m=positive_number(record.get("sensing_radius_m")),
+        obstacles=tuple(obstacles),
+        reference=_lines(record),
+        description=str(record.get("description") or ""),
+        mode_descriptions=tuple(modes),
+    )
 
 
-def _reference(metadata: dict) -> Callable[[np.ndarray], np.ndarray] | None:
-    """Reference positions of the robots: metadata ``references`` (a callable of t_s) or the NSB
-    parameters' straight lines ``offset + speed * t`` (eqs. 21-23)."""
-    given = metadata.get("references")
-    if callable(given):
-
-        def call(t_s: np.ndarray) -> np.ndarray:
-            return np.asarray(given(np.asarray(t_s, float)), float)
-
-        return call
-    params = metadata.get("params")
-    offsets = getattr(params, "reference_offsets_m", None)
-    speed = getattr(params, "reference_speed_mps", None)
-    if offsets is None or speed is None:
-        return None
-    try:
-        off = np.asarray(offsets, float).reshape(-1, 2)
-        speed = float(speed)
-    except (TypeError, ValueError):
-        return None
-
-    def lines(t_s: np.ndarray) -> np.ndarray:
-        t = np.asarray(t_s, float)
-        return off[:, None, :] + speed * t[None, :, None]
-
-    return lines
-
-
-def _number(value) -> float | None:
-    try:
-        number = float(value)
-    except (TypeError, ValueError):
-        return None
-    return number if np.isfinite(number) and number > 0 else None
+def scenario_info(scenario: str, options_json: str = "", record: Mapping | None = None) -> ScenarioInfo:
+    """The report's view of a scenario: from its ``record`` (what the run stored), else (a folder
+    written without one, or a reference that is not a straight line) from its problem, built with
+    the options of a results row's ``scenario_options`` JSON; an empty view if it cannot be built."""
+    if isinstance(record, Mapping) and record.get("complete") is True:
+        return info_of_record(record)
+    return _built_info(scenario, options_json)
 
 
 @lru_cache(maxsize=64)
-def scenario_info(scenario: str, options_json: str = "") -> ScenarioInfo:
-    """The report's view of a scenario built with its options (a results row's ``scenario_options``
-    JSON); an empty one if it cannot be built."""
+def _built_info(scenario: str, options_json: str) -> ScenarioInfo:
+    """The view of the scenario's problem built here (once per scenario and options)."""
     try:
         import formulations
 
@@ -122,13 +105,5 @@ def scenario_info(scenario: str, options_json: str = "") -> ScenarioInfo:
         problem = spec.build(options)
     except Exception:  # noqa: BLE001 - an unknown or broken scenario still gets its tables
         return ScenarioInfo()
-    metadata = dict(problem.metadata or {})
-    params = metadata.get("params")
-    return ScenarioInfo(
-        safe_distance_m=_number(metadata.get("safe_distance_m")),
-        sensing_radius_m=_number(metadata.get("sensing_radius_m", getattr(params, "sensing_radius_m", None))),
-        obstacles=_obstacles(metadata),
-        reference=_reference(metadata),
-        description=str(spec.summary or getattr(problem, "description", "") or ""),
-        mode_descriptions=_mode_descriptions(problem),
-    )
+    info = info_of_record(scenario_record(problem, spec.summary))
+    return replace(info, reference=reference_function(problem.metadata or {}))

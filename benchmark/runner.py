@@ -148,7 +148,8 @@ def _scenario_spec(entry: ScenarioEntry) -> ScenarioSpec:
 PROBLEMS: dict[tuple[str, str, int | None], Problem] = {}
 """The problems this process built, by scenario, options (canonical JSON) and seed (None: a
 scenario that is not seeded), so that each is built once per process: the plan's expansion and an
-in-process run share one; a run forked from the fork server starts from the server's (a copy)."""
+in-process run share one; a run forked from the fork server starts from the server's (a copy). A
+command is one process; a long-lived one that runs many scenarios in turn may clear it."""
 
 
 def scenario_problem(scenario: formulations.Scenario, options: Mapping[str, Any], seed: int | None) -> Problem:

@@ -34,7 +34,15 @@ import solvers
 from formulations.errors import MiocpBenchError
 from formulations.problem import ProblemError
 from formulations.registry import ProblemPluginError
-from formulations.spec import ScenarioSpec, SpecError, check_finite, check_option_key, spec_label, split_top_level
+from formulations.spec import (
+    ScenarioSpec,
+    SpecError,
+    check_finite,
+    check_option_key,
+    option_text,
+    spec_label,
+    split_top_level,
+)
 from solvers import SolverSpec
 
 from .inputs import InputError, loads_toml, read_text
@@ -283,9 +291,9 @@ def _injects(value: str) -> bool:
 
 def table_solver_spec(name: str, options: Any, where: str) -> SolverSpec:
     """The checked spec of a solver given as a name and a table of options (a suite's TOML, a
-    stored plan): the table checked (:func:`option_table`), no value that would read back as more
-    than one option in its label ``NAME[k=v,...]``, and the solver's own checks
-    (:func:`check_solver_spec`)."""
+    stored plan), read as the ``NAME[k=v,...]`` it spells: the table checked (:func:`option_table`),
+    no value that would read back as more than one option there, each value as its text, and the
+    solver's own checks (:func:`check_solver_spec`)."""
     options = option_table(options, f"{where}.options", scalars=True)
     for key, value in options.items():
         if isinstance(value, str) and _injects(value):
@@ -293,7 +301,7 @@ def table_solver_spec(name: str, options: Any, where: str) -> SolverSpec:
                 f"{where}.options.{key}: {value!r} would split into more options in the spec "
                 f"{name}[{key}=...]; a value holds no ',' '[' ']' outside parentheses"
             )
-    return check_solver_spec(read_solver_spec(name, options), where)
+    return check_solver_spec(read_solver_spec(name, {k: option_text(v) for k, v in options.items()}), where)
 
 
 def _solver_entry(entry: Any, where: str) -> SolverSpec:

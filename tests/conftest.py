@@ -29,3 +29,13 @@ def paper_run(tmp_path_factory) -> dict:
     assert proc.returncode == 0, proc.stderr
     rows = [json.loads(line) for line in proc.stdout.splitlines() if line.strip()]
     return {"out": out, "rows": {(r["scenario"], r["solver"]): r for r in rows}, "proc": proc, "list": rows}
+
+
+@pytest.fixture(autouse=True)
+def _fresh_problems():
+    """Each test builds its own problems: the harness keeps those it built for the rest of its
+    process (benchmark.runner.PROBLEMS), which here is the whole test session."""
+    yield
+    from benchmark import runner
+
+    runner.PROBLEMS.clear()

@@ -61,8 +61,10 @@ class SurOptions(NlpSettings):
       available cores, when the problem decomposes into at least :data:`AUTO_WORKERS_MIN_AGENTS`
       agents; 1: one after the other); the results are the same bits (:mod:`solvers.mpc.parallel`).
 
-    time_limit_s applies to Ipopt only (fatrop has no time limit). The compiled solver reads these
-    options themselves: a new option is a field here (or in NlpSettings) and the code that reads it.
+    time_limit_s applies to Ipopt only (fatrop has no time limit). The compiled solver and
+    :mod:`solvers.mpc` read this object itself, not a copy: a new option is a field here (in
+    NlpSettings if the per-sample NLP reads it), the code that reads it, and its row in the table of
+    docs/fast_mpc.md (which tests/test_options.py checks against these fields).
     """
 
     rti: bool = False  # one SQP step per sample instead of a converged solve

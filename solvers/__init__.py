@@ -2,6 +2,7 @@
 
 from .base import Availability, Capabilities, Compiled, Solution, Solver, SolverError
 from .registry import PluginError, availability, create, get, load_all, names, parse_spec
+from .spec import SolverSpec
 from .status import STATUSES
 
 __all__ = [
@@ -12,6 +13,7 @@ __all__ = [
     "Solution",
     "Solver",
     "SolverError",
+    "SolverSpec",
     "PluginError",
     "availability",
     "create",

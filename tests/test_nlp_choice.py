@@ -178,7 +178,12 @@ def test_auto_chooses_ipopt_where_a_tight_iteration_limit_fails_fatrop_and_both_
     compiled = solvers.get("sur")(max_iter=30, jit=False, nlp_fallback=False).compile(cart())
     assert compiled.nlp_solver == "ipopt"
     assert compiled.nlp_choice.startswith("ipopt: fatrop did not converge at x0 (Maximum_Iterations_Exceeded")
-    assert solvers.get("sur")(max_iter=30, jit=False).compile(cart()).nlp_solver == "ipopt"  # by the estimates
+    # with the fallback, fatrop's cold sample is 30 iterations then Ipopt's 19: a converged trial whose
+    # estimate is compared (the choice is then a matter of measured times, not asserted here)
+    rescued = solvers.get("sur")(max_iter=30, jit=False).compile(cart()).nlp_choice
+    assert re.search(
+        r"fatrop cold [\d.]+ ms, warm [\d.]+ ms each \(49\+[\d+]+ iterations, 1 of them by the fallback", rescued
+    )
     infeasible = solvers.get("sur")(jit=False).compile(toy_problem(hard_lower=2.0))
     assert infeasible.nlp_solver == "ipopt" and infeasible.nlp_choice.startswith("ipopt: both failed in the warm-up")
 

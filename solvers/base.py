@@ -51,8 +51,10 @@ class Capabilities:
 
     The harness and the conformance suite read it instead of guessing: a solver that cannot run
     in closed loop is not asked to, ``switch_limits`` is checked against ``Problem.max_switches``,
-    ``warm_start`` says that ``Compiled.reset`` has something to forget. The default is a mode
-    supervisor that runs open and closed loop and nothing more.
+    ``warm_start`` says that ``Compiled.reset`` has something to forget, and without
+    ``continuous_controls`` the controls are held at ``Problem.u_init``. The default is a mode
+    supervisor that runs open and closed loop and nothing more (:mod:`solvers.hooks` lists every
+    extension point).
     """
 
     open_loop: bool = True
@@ -60,11 +62,13 @@ class Capabilities:
     closed_loop: bool = True
     """Re-solved at every sample (MPC, Algorithm 1 of Chen et al. 2020); the first interval is applied."""
     continuous_controls: bool = False
-    """Optimises the continuous controls u; without it u is held at ``Problem.u_init`` (or refused)."""
+    """Optimises the continuous controls u; without it every plan holds u at ``Problem.u_init``
+    (or the solver refuses the problem), which the conformance suite checks."""
     switch_limits: bool = False
     """Honours ``Problem.max_switches`` (mode changes per group over the horizon) in every plan."""
     warm_start: bool = False
-    """Reuses the previous solve (shifted) as a start; ``Compiled.reset`` forgets it."""
+    """Reuses the previous solve (shifted) as a start; ``Compiled.reset`` forgets it (the
+    conformance suite checks that the solver's Compiled has a ``reset`` of its own)."""
     free_end_time: bool = False
     """Optimises the horizon length T of a free-end-time problem (``Problem.free_end_time``) and
     reports it in ``Solution.end_time_s``; the harness refuses such problems for other solvers."""
@@ -129,6 +133,12 @@ class Solver(ABC):
     """What the solver can do (default: open and closed loop, nothing else)."""
     install_hint: ClassVar[str] = ""
     """What to install when ``available()`` says a package is missing (``show`` prints it)."""
+    baseline: ClassVar[bool] = False
+    """The reference the others are compared with: the report draws each other solver's runs
+    beside this one's (hook, :func:`solvers.hooks.is_baseline`)."""
+    trajectory_figures: ClassVar[bool] = True
+    """False: the report leaves its runs out of the per-solver trajectory figures of a section that
+    has other runs to draw; they stay in its tables (hook, :func:`solvers.hooks.draws_trajectories`)."""
 
     def __init__(self, **options: Any):
         self.options = parse_options(self.Options, options, self.name)
@@ -145,6 +155,17 @@ class Solver(ABC):
     def expand_options(cls, problem: Problem, options: Mapping[str, Any]) -> list[dict[str, Any]]:
         """The runs one ``--solver`` entry stands for on ``problem`` (one, unless a solver says more)."""
         return [dict(options)]
+
+    @classmethod
+    def explain_defaults(cls, problem: Problem) -> str:
+        """How the default options solve ``problem``, in one line; "" says nothing (hook,
+        :func:`solvers.hooks.explain_defaults`)."""
+        return ""
+
+    @classmethod  # noqa: B027 - optional: most solvers start no processes or threads of their own
+    def limit_threads(cls, env: dict[str, str], cores: int) -> None:
+        """Cap the processes and threads one run starts itself at ``cores``, in the environment
+        of its worker ``env``; nothing by default (hook, :func:`solvers.hooks.limit_threads`)."""
 
     @abstractmethod
     def compile(self, problem: Problem) -> Compiled:

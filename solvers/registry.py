@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import warnings
 from functools import lru_cache
-from importlib.metadata import entry_points
+from importlib.metadata import EntryPoint, entry_points
 from typing import Any
 
 from formulations.registry import import_as
@@ -31,16 +31,22 @@ class PluginError(SolverError):
     the other SolverErrors (unknown name, bad option) are the user's and stop a run upfront."""
 
 
-@lru_cache(maxsize=1)
-def _discover() -> dict[str, Any]:
-    """Entry points of the solver group by name (the first one wins on duplicates)."""
-    found: dict[str, Any] = {}
-    for ep in entry_points(group=GROUP):
+def entry_points_by_name(group: str, kind: str) -> dict[str, EntryPoint]:
+    """Entry points of ``group`` by name; the first one wins on duplicates, with a warning that
+    names the ``kind`` of plugin."""
+    found: dict[str, EntryPoint] = {}
+    for ep in entry_points(group=group):
         if ep.name in found:
-            warnings.warn(f"solver {ep.name!r} registered twice; keeping {found[ep.name].value}", stacklevel=3)
+            warnings.warn(f"{kind} {ep.name!r} registered twice; keeping {found[ep.name].value}", stacklevel=4)
             continue
         found[ep.name] = ep
     return found
+
+
+@lru_cache(maxsize=1)
+def _discover() -> dict[str, EntryPoint]:
+    """Entry points of the solver group by name (the first one wins on duplicates)."""
+    return entry_points_by_name(GROUP, "solver")
 
 
 def _load(name: str, ep) -> type[Solver]:

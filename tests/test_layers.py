@@ -1,7 +1,7 @@
 """The packages import only downwards, and no two modules import each other.
 
 formulations <- solvers <- benchmark <- reports, with the CLI (``benchmark/cli.py``) on top; inside
-``solvers/``: the interface (``base``, ``options``, ``registry``) <- ``rounding`` (and its public
+``solvers/``: the interface (``base``, ``options``, ``registry``, ``hooks``) <- ``rounding`` (and its public
 import ``solvers.cia``) and ``transcription`` <- ``mpc`` <- ``backends``. ``tools/`` (documentation
 generators) may import anything; nothing imports it.
 Imports are read from the source (every ``import``, module level or inside a function, except
@@ -22,6 +22,7 @@ SOLVER_LAYER = {
     "base": 0,
     "options": 0,
     "registry": 0,
+    "hooks": 0,
     "rounding": 1,
     "cia": 1,
     "transcription": 1,

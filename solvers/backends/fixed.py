@@ -38,6 +38,7 @@ class FixedSolver(Solver):
     Options = FixedOptions
     summary = "one fixed mode (priority order) for the whole run"
     capabilities = Capabilities()  # modes only: u held at u_init, no switches at all, nothing to warm-start
+    trajectory_figures = False  # one run per mode: beside other solvers, in the tables only
 
     @classmethod
     def expand_options(cls, problem: Problem, options: Mapping[str, Any]) -> list[dict[str, Any]]:

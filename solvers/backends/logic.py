@@ -53,6 +53,7 @@ class LogicSolver(Solver):
     name = "logic"
     summary = "the problem's rule-based supervisor (baseline)"
     capabilities = Capabilities()  # modes only: u held at u_init, no switch limit, nothing to warm-start
+    baseline = True  # the reference: the report draws every other solver beside it
 
     def compile(self, problem: Problem) -> Compiled:
         if problem.rule is None:

@@ -326,6 +326,11 @@ class SurSolver(Solver):
         ]
         return "; ".join(part for part in parts if part)
 
+    @classmethod
+    def limit_threads(cls, env: dict[str, str], cores: int) -> None:
+        """``workers=auto`` solves on at most ``cores`` processes (via :data:`WORKERS_ENV`)."""
+        env.setdefault(WORKERS_ENV, str(cores))
+
     def compile(self, problem: Problem) -> Compiled:
         if problem.nu and self.options.rti:
             raise SolverError("sur: rti=true takes one SQP step per sample; with continuous controls use rti=false")

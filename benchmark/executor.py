@@ -41,7 +41,7 @@ import formulations
 import solvers
 from formulations.errors import MiocpBenchError
 from formulations.spec import options_json
-from solvers.backends.sur import WORKERS_ENV
+from solvers import hooks
 from solvers.base import NOTICE_ENV, available_cores
 
 from .forkserver import Forked, ForkServer, ForkServerError
@@ -86,20 +86,21 @@ def worker_path() -> list[str]:
     return kept
 
 
-def _worker_env(folder: Path | None, cores: int | None = None) -> dict[str, str]:
+def _worker_env(folder: Path | None, cores: int | None = None, solver: str = "") -> dict[str, str]:
     """The worker's import path (:func:`worker_path`), one BLAS/OpenMP thread per run so that
     ``--jobs N`` means N busy cores, not N x threads, and the file the worker's notices go to
     (:func:`solvers.base.notify`; none for the fork server, whose arrow allocator is also told
-    not to start its background thread). ``cores``: the cores one run may use for its own worker
-    processes (``sur``'s ``workers=auto``, via $MIOCP_BENCH_WORKERS) when runs share the machine."""
+    not to start its background thread). ``cores``: the cores one run may use for the processes
+    and threads it starts itself when runs share the machine, which ``solver`` caps in the
+    environment through its hook (:func:`solvers.hooks.limit_threads`)."""
     env = dict(os.environ)
     env["PYTHONPATH"] = os.pathsep.join(worker_path())
     env.pop("PYTHONSTARTUP", None)
     env["MIOCP_BENCH_PARENT_PID"] = str(os.getpid())  # the worker exits if this process is already gone
     for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS"):
         env.setdefault(var, "1")
-    if cores is not None:
-        env.setdefault(WORKERS_ENV, str(cores))
+    if cores is not None and solver:
+        hooks.limit_threads(solver, env, cores)
     if folder is None:
         env.setdefault("JE_ARROW_MALLOC_CONF", "background_thread:false")
     else:
@@ -225,16 +226,17 @@ def _wait(proc: Worker, timeout_s: float | None, notices: _Notices) -> bool:
             return True
 
 
-def _start(folder: Path, out: IO[bytes], server: ForkServer | None, cores: int | None) -> Worker:
-    """The worker of the run in ``folder``: forked from ``server``, else (or if that server died
-    by itself) a fresh interpreter; its output goes to ``out``."""
+def _start(folder: Path, out: IO[bytes], server: ForkServer | None, cores: int | None, solver: str) -> Worker:
+    """The worker of the run of ``solver`` in ``folder``: forked from ``server``, else (or if that
+    server died by itself) a fresh interpreter; its output goes to ``out``."""
+    env = _worker_env(folder, cores, solver)
     if server is not None:
         try:
-            return server.spawn(folder, _worker_env(folder, cores), worker_path())
+            return server.spawn(folder, env, worker_path())
         except ForkServerError:
             if server.stopped:  # the suite is being interrupted: no new runs
                 raise
-    return FreshWorker.start(folder, out, _worker_env(folder, cores))
+    return FreshWorker.start(folder, out, env)
 
 
 def execute_isolated(
@@ -254,7 +256,7 @@ def execute_isolated(
         (folder / "case.json").write_text(json.dumps(asdict(case)), encoding="utf-8")
         notices = _Notices(folder / NOTICES_FILE, case, on_notice)
         with open(folder / "output.log", "w+b") as out:
-            proc = _start(folder, out, server, cores)
+            proc = _start(folder, out, server, cores, case.solver)
             LIVE.add(proc)
             try:
                 timed_out = _wait(proc, timeout_s, notices)

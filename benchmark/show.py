@@ -3,7 +3,8 @@
 A scenario: where it comes from, its options (the builder's parameters with type and default),
 and the problem it builds: horizon and grid, integrators, states with initial values and bounds,
 modes per group, controls, parameters, every constraint, agents and separability, reference
-values, and how ``sur``'s defaults solve it. A solver: its summary, availability (with the reason
+values, and how each solver's defaults solve it where the solver can say
+(:func:`solvers.hooks.explain_defaults`). A solver: its summary, availability (with the reason
 and what to install), capabilities, and its options with type, default and one line of help.
 """
 
@@ -20,6 +21,7 @@ import solvers
 from formulations.problem import Problem, ProblemError
 from formulations.registry import ProblemPluginError
 from formulations.spec import field_help, option_text
+from solvers import hooks
 
 INDENT = "  "
 
@@ -86,11 +88,15 @@ def _modes(problem: Problem) -> list[str]:
         "exactly one active per group):"
     ]
     limits = problem.max_switches or [None] * problem.n_groups
+    honoured = ""  # the solvers that keep to a switch limit, where the problem has one
+    if problem.max_switches:
+        honouring = [name for name, cls in hooks.registered_solvers().items() if cls.capabilities.switch_limits]
+        honoured = f" ({', '.join(honouring)})" if honouring else ""
     for group, limit in zip(problem.mode_groups, limits):
         described = [
             f"{m} ({d})" if d else m for m, d in zip(group.modes, (*group.descriptions, *[""] * len(group.modes)))
         ]
-        note = f"; at most {limit} switches (cia)" if limit is not None else ""
+        note = f"; at most {limit} switches{honoured}" if limit is not None else ""
         lines.append(f"{INDENT}{group.name}: {', '.join(described)}{note}")
     return lines
 
@@ -151,7 +157,9 @@ def _structure(problem: Problem) -> list[str]:
         reason = problem.separability()
         split = "separable: one NLP per agent" if not reason else f"not separable ({reason})"
         lines.append(f"agents ({len(problem.agents)}): {', '.join(a.name for a in problem.agents)}; {split}")
-    lines.append(f"rule supervisor (logic): {'yes' if problem.rule is not None else 'none'}")
+    run_by = ", ".join(hooks.baselines())
+    rule = f"rule supervisor ({run_by})" if run_by else "rule supervisor"
+    lines.append(f"{rule}: {'yes' if problem.rule is not None else 'none'}")
     reference = problem.metadata.get("reference") if isinstance(problem.metadata, dict) else None
     if reference:
         lines.append("reference values: " + ", ".join(f"{k} = {_value(v)}" for k, v in dict(reference).items()))
@@ -193,18 +201,8 @@ def describe_scenario(spec: str) -> str:
         lines.append(f"{INDENT}{scenario.summary}")
     lines += _scenario_options(scenario)
     lines += describe_problem(problem)
-    lines += _sur_choice(problem)
+    lines += [f"{name}'s defaults on it: {text}" for name, text in hooks.explain_defaults(problem)]
     return "\n".join(lines)
-
-
-def _sur_choice(problem: Problem) -> list[str]:
-    """How sur's defaults solve this problem (its NLP choice and why), where sur can explain it."""
-    try:
-        explain = getattr(solvers.get("sur"), "explain_defaults", None)
-        text = explain(problem) if explain is not None else ""
-    except Exception as exc:  # noqa: BLE001 - show never fails on what it only describes
-        text = f"(could not tell: {type(exc).__name__}: {exc})"
-    return [f"sur's defaults on it: {text}"] if text else []
 
 
 # --------------------------------------------------------------------------- solvers

@@ -8,21 +8,18 @@ user chose (problem, scenario, solver names, options, error messages) reaches th
 A results folder's page opens with every configuration over all instances when it compares
 several (``reports.overview``: the summary of ``miocp-bench compare`` and the performance
 profiles), then has one section per problem / scenario / mode: the summary table
-(``reports.summary``), then figures. NSB closed-loop runs get the paper's figures, each solver
-side by side with the logic baseline (``reports.nsb_figures``; with more than three robots two
-solvers share a block with it, see ``PAIRED_MAX_ROBOTS``); open-loop runs get state and mode
-trajectories over the relaxed solution and cost / eta / gap bars (``reports.figures``). A
-section of many runs draws these for each configuration's best and worst run and shows all runs
-in a distribution figure (``reports.many_runs``).
+(``reports.summary``), then figures. A problem family may register figures of its own
+(:func:`solvers.hooks.family_figures`: the paper's figures of the NSB family, each solver side
+by side with the baseline, are registered so, ``reports.nsb_sections``); the others get state
+and mode trajectories over the relaxed solution and cost / eta / gap bars (``reports.blocks``).
+A section of many runs draws these for each configuration's best and worst run and shows all
+runs in a distribution figure (``reports.many_runs``).
 """
 
 from __future__ import annotations
 
-import contextvars
 import os
-import re
-from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import jinja2
@@ -32,37 +29,21 @@ from benchmark import problem_changes
 from benchmark.folder_files import check_file
 from benchmark.storage import atomic_write_text, load_results
 from benchmark.tables import scenario_labels
+from solvers import hooks
+from solvers.registry import PluginError
 
-from . import figures, many_runs, nsb_figures
+from . import many_runs
+from .blocks import Block, add_figure, closed_loop_blocks, exporting, open_loop_blocks, slug
 from .exports import Exports, check_exports
 from .metadata import run_metadata
 from .overview import overview
 from .pytest_benchmark import ReportError, render_pytest_benchmark
-from .runs import Run, baseline, load_runs, robots
+from .runs import Run, load_runs
 from .scenario import ScenarioInfo, scenario_info
 from .summary import Table, summary_table
-from .svg import exported_as
 from .tables import write_table
 
 __all__ = ["ReportError", "check_render", "render", "render_pytest_benchmark"]
-
-NSB_PROBLEM = "nsb"
-
-
-@dataclass
-class Figure:
-    title: str
-    caption: str
-    svg: str
-
-
-@dataclass
-class Block:
-    """A group of figures under one heading (one solver against the baseline, or all runs)."""
-
-    heading: str
-    figures: list[Figure] = field(default_factory=list)
-    notes: list[str] = field(default_factory=list)
 
 
 @dataclass
@@ -88,199 +69,6 @@ def environment() -> jinja2.Environment:
     )
 
 
-_SECTION: contextvars.ContextVar[tuple[Path, str] | None] = contextvars.ContextVar("section", default=None)
-"""The folder standalone figures go to and the anchor of the section being drawn (see ``render``)."""
-
-
-def slug(text: str, limit: int = 60) -> str:
-    """``text`` as a file-name part: lower case, runs of other characters as one ``-``."""
-    return re.sub(r"[^a-z0-9]+", "-", str(text).lower()).strip("-")[:limit] or "figure"
-
-
-def _add(block: Block, title: str, caption: str, draw: Callable[[], str]) -> None:
-    """Draw one figure into ``block`` (and, while a report is rendered, as standalone SVG and PDF
-    files named by section, block and title); a figure that cannot be drawn becomes a visible note."""
-    where = _SECTION.get()
-    stem = None if where is None else where[0] / f"{where[1]}-{slug(block.heading)}-{slug(title)}"
-    try:
-        with exported_as(stem):
-            svg = draw()
-    except Exception as exc:  # noqa: BLE001 - one broken figure must not cost the whole report
-        block.notes.append(f"{title}: not drawn ({type(exc).__name__}: {exc})")
-        return
-    if svg:
-        block.figures.append(Figure(title, caption, svg))
-
-
-FIGURELESS_SOLVERS = ("fixed",)
-"""Runs drawn in the tables and the solve-time figure only, when a section has MPC supervisors too:
-a fixed priority order per mode would multiply the figures (six for h = 3) and the report's size."""
-
-
-PAIRED_MAX_ROBOTS = 3
-"""Sections with at most this many robots (the paper's) show each solver beside the baseline in
-a block of its own; bigger ones draw SOLVERS_PER_BLOCK solvers and the baseline in one set of
-figures, so that the baseline's many robots are drawn once for them instead of once per solver."""
-SOLVERS_PER_BLOCK = 2
-"""Solvers in one block of a many-robot section: with the baseline, one row of three path panels."""
-
-
-def _comparisons(others: list[Run], base: Run | None) -> list[list[Run]]:
-    """The runs of each figure block: each solver with the baseline (the paper's layout), or,
-    for more than PAIRED_MAX_ROBOTS robots, SOLVERS_PER_BLOCK solvers with the baseline."""
-    if not others:
-        return [[base]] if base is not None else []
-    many = max(len(robots(r.frame)) for r in others) > PAIRED_MAX_ROBOTS
-    size = SOLVERS_PER_BLOCK if many else 1
-    chunks = [others[k : k + size] for k in range(0, len(others), size)]
-    return [chunk + [base] if base is not None else chunk for chunk in chunks]
-
-
-def _heading(runs: list[Run], base: Run | None) -> str:
-    """A block's heading: ``sur vs logic``, or ``sur, cia vs logic`` for several solvers."""
-    solvers = [r.name for r in runs if r is not base]
-    if base is None or not solvers:
-        return " vs ".join(r.name for r in runs)
-    return f"{', '.join(solvers)} vs {base.name}"
-
-
-def _modes_caption(info: ScenarioInfo) -> str:
-    return "; ".join(f"{mode}: {text}" for mode, text in info.mode_descriptions)
-
-
-def _nsb_closed_loop(runs: list[Run], info: ScenarioInfo) -> list[Block]:
-    """Per solver, the paper's figures side by side with the logic baseline (all solvers in one
-    block for many robots, see ``_comparisons``); then solve times."""
-    base = baseline(runs)
-    others = [r for r in runs if r.frame is not None and r is not base]
-    supervisors = [r for r in others if r.solver not in FIGURELESS_SOLVERS]
-    left_out = [r for r in others if r.solver in FIGURELESS_SOLVERS] if supervisors else []
-    others = supervisors or others  # fixed priority orders get figures only when nothing else is there
-    comparisons = _comparisons(others, base)
-    d = f"d = {info.safe_distance_m:g} m" if info.safe_distance_m else "the safe distance"
-    modes = _modes_caption(info)
-    zoom = (
-        f" Time axes are zoomed to each robot's obstacle encounter (within {nsb_figures.near_radius_m(info):g} m "
-        f"of an obstacle, ±{nsb_figures.ENCOUNTER_PAD_S:g} s) when that is a short part of the run."
-    )
-    blocks = []
-    for pair in comparisons:
-        block = Block(_heading(pair, base))
-        _add(
-            block,
-            "Robot paths",
-            f"Paths of every robot (start: open circle), references dashed, obstacles with "
-            f"their safe-distance circles ({d}); as Figs. 4 and 8 of Chen et al. 2020.",
-            lambda pair=pair: nsb_figures.paths_figure(pair, info),
-        )
-        _add(
-            block,
-            "Distance to the nearest obstacle",
-            f"Dashed line: {d}; below it the safe distance is violated (Figs. 5 and 9)." + zoom,
-            lambda pair=pair: nsb_figures.per_robot_figure(pair, info, nsb_figures.DISTANCE),
-        )
-        _add(
-            block,
-            "Tracking error",
-            "Distance between each robot and its reference position (Figs. 6 and 10)." + zoom,
-            lambda pair=pair: nsb_figures.per_robot_figure(pair, info, nsb_figures.TRACKING),
-        )
-        _add(
-            block,
-            "Active composite task",
-            (f"{modes} (Figs. 7 and 11)." if modes else "Figs. 7 and 11.") + zoom,
-            lambda pair=pair: nsb_figures.modes_figure(pair, info),
-        )
-        try:
-            found = nsb_figures.encounters(pair, info)
-        except Exception as exc:  # noqa: BLE001 - as in _add: a visible note, not a lost report
-            block.notes.append(f"Moving-obstacle snapshots: not drawn ({type(exc).__name__}: {exc})")
-            found = []
-        for encounter in found:
-            _add(
-                block,
-                f"Moving obstacle at {encounter.t_start_s:.2f}-{encounter.t_end_s:.2f} s",
-                "The robot that meets the moving obstacle, at evenly spaced times while it is within sensing range: "
-                "its path so far, its position (dot), the obstacle with its safe-distance circle; the box gives "
-                "each run's distance to the obstacle and active composite task (Fig. 12).",
-                lambda pair=pair, enc=encounter: nsb_figures.snapshots_figure(pair, info, enc),
-            )
-        blocks.append(block)
-    if left_out:
-        blocks[-1].notes.append(
-            f"{', '.join(r.name for r in left_out)}: fixed priority orders, compared in the table and the solve-time "
-            "figure; their trajectory figures are left out to keep the report small."
-        )
-    timing = Block("Solve time per step, all runs")
-    _add(
-        timing,
-        "Per-step solve time",
-        "Wall-clock time of each sampling instant (all robots together).",
-        lambda: figures.step_time_figure(runs),
-    )
-    return blocks + [timing]
-
-
-def _open_loop(runs: list[Run], info: ScenarioInfo, nsb: bool) -> list[Block]:
-    """All backends together: trajectories, modes over the relaxed solution, cost / eta / gap."""
-    block = Block("All backends")
-    if nsb:
-        _add(
-            block,
-            "Robot paths",
-            "One panel per backend; obstacles with their safe-distance circles.",
-            lambda: nsb_figures.paths_figure(runs, info),
-        )
-        _add(
-            block,
-            "Distance to the nearest obstacle",
-            "Dashed line: the safe distance.",
-            lambda: nsb_figures.per_robot_figure(runs, info, nsb_figures.DISTANCE),
-        )
-    else:
-        _add(
-            block,
-            "State trajectories",
-            "Each state under each backend's applied plan.",
-            lambda: figures.states_figure(runs),
-        )
-    modes = _modes_caption(info)
-    _add(
-        block,
-        "Mode trajectories over the relaxed solution",
-        "Shaded: the binary mode the backend applies; black: the relaxed solution it started from."
-        + (f" {modes}." if modes else ""),
-        lambda: figures.modes_over_relaxed_figure(runs),
-    )
-    _add(
-        block,
-        "Cost, rounding error and gap",
-        "Bars: cost of the applied plan, eta and gap; ticks: relaxed cost (a lower bound where the backend has one).",
-        lambda: figures.objective_figure(runs),
-    )
-    return [block]
-
-
-def _closed_loop(runs: list[Run]) -> list[Block]:
-    """A closed-loop section of a problem without robots: states, modes, timing, cost."""
-    block = Block("All backends")
-    _add(block, "State trajectories", "Each state along each run.", lambda: figures.states_figure(runs))
-    _add(
-        block,
-        "Applied modes",
-        "Shaded: the applied mode; black: the first interval of each relaxed solve.",
-        lambda: figures.modes_over_relaxed_figure(runs),
-    )
-    _add(
-        block,
-        "Per-step solve time",
-        "Wall-clock time of each sampling instant.",
-        lambda: figures.step_time_figure(runs),
-    )
-    _add(block, "Cost and rounding error", "Bars: cost and eta of each run.", lambda: figures.objective_figure(runs))
-    return [block]
-
-
 def _fill_problem(results: pd.DataFrame) -> pd.DataFrame:
     """Rows whose scenario failed to build have no problem name: take it from the scenario's other rows."""
     results = results.copy()
@@ -293,6 +81,24 @@ def _fill_problem(results: pd.DataFrame) -> pd.DataFrame:
     return results
 
 
+def _figure_blocks(runs: list[Run], info: ScenarioInfo, family: str, mode: str, notes: list[str]) -> list[Block]:
+    """The figures of a section with trajectories: those its problem family registers
+    (:func:`solvers.hooks.family_figures`), else the generic ones. A family's figures that fail
+    to load or raise are a note, and the section gets the generic figures."""
+    try:
+        hook = hooks.family_figures(family)
+        blocks = hook(runs, info, mode) if hook is not None else None
+    except PluginError as exc:
+        notes.append(f"{exc}; the generic ones instead")
+        blocks = None
+    except Exception as exc:  # noqa: BLE001 - a family's broken figures must not cost the report
+        notes.append(f"figures of problem family {family!r}: {type(exc).__name__}: {exc}; the generic ones instead")
+        blocks = None
+    if blocks is not None:
+        return list(blocks)
+    return open_loop_blocks(runs, info) if mode == "open_loop" else closed_loop_blocks(runs)
+
+
 def _section_blocks(
     rows: pd.DataFrame, directory: Path, problem: str, mode: str
 ) -> tuple[list[Block], list[str], ScenarioInfo]:
@@ -300,20 +106,13 @@ def _section_blocks(
     chosen, many = many_runs.representatives(rows)  # many runs: figures of a few, the rest summarised
     runs = load_runs(chosen, directory)
     info = scenario_info(str(rows["scenario"].iloc[0]), str(rows["scenario_options"].iloc[0]))
-    if not any(r.frame is not None for r in runs):
-        blocks = []
-    elif mode == "open_loop":
-        blocks = _open_loop(runs, info, problem == NSB_PROBLEM)
-    elif problem == NSB_PROBLEM:
-        blocks = _nsb_closed_loop(runs, info)
-    else:
-        blocks = _closed_loop(runs)
     notes = [f"{r.name}: no trajectory (status {r.status})" for r in runs if r.frame is None]
+    blocks = _figure_blocks(runs, info, problem, mode, notes) if any(r.frame is not None for r in runs) else []
     notes += problem_changes.mixed_lines(rows, "this folder")  # a folder resumed after its scenario changed
     if many:
         notes.append(many)
         spread = Block("All runs")
-        _add(
+        add_figure(
             spread,
             "Distribution over the runs",
             "Per configuration: box 25-75 %, whiskers 5-95 %, one dot per run (cost, switches and violation "
@@ -334,11 +133,8 @@ def sections(results: pd.DataFrame, directory: Path, export: Path | None = None)
         results.groupby(["problem", "scenario_label", "mode"], sort=False, dropna=False)
     ):
         anchor = f"section-{k + 1}"
-        token = _SECTION.set(None if export is None else (export / "figures", anchor))
-        try:
+        with exporting(None if export is None else export / "figures", anchor):
             blocks, notes, info = _section_blocks(rows, directory, str(problem), str(mode))
-        finally:
-            _SECTION.reset(token)
         table = summary_table(rows)
         if export is not None:
             write_table(table, export / "tables" / f"{anchor}-{slug(problem)}-{slug(scenario)}-{slug(mode)}")

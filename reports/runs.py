@@ -17,11 +17,9 @@ import numpy as np
 import pandas as pd
 
 from benchmark.folder_files import opened
+from solvers import hooks
 
 from .svg import label
-
-BASELINE_SOLVER = "logic"
-"""The paper's rule supervisor: every NSB solver is shown side by side with it."""
 
 
 @dataclass
@@ -159,7 +157,18 @@ def state_columns(frame: pd.DataFrame) -> list[str]:
 
 
 def baseline(runs: list[Run]) -> Run | None:
-    """The logic baseline of a section: the first logic run with a trajectory (no options first)."""
-    logic = [r for r in runs if r.solver == BASELINE_SOLVER and r.frame is not None]
-    logic.sort(key=lambda r: options_text(r.row.get("options")) != "")
-    return logic[0] if logic else None
+    """The baseline of a section: the first run with a trajectory of a solver that declares itself
+    one (:func:`solvers.hooks.is_baseline`), runs without options first."""
+    found = [r for r in runs if r.frame is not None and hooks.is_baseline(r.solver)]
+    found.sort(key=lambda r: options_text(r.row.get("options")) != "")
+    return found[0] if found else None
+
+
+def split_figureless(runs: list[Run]) -> tuple[list[Run], list[Run]]:
+    """The runs to draw in per-solver trajectory figures, and those left out: the runs of solvers
+    that declare no trajectory figures (:func:`solvers.hooks.draws_trajectories`), unless there
+    is nothing else to draw."""
+    draws = [hooks.draws_trajectories(r.solver) for r in runs]
+    if not any(draws):
+        return runs, []
+    return [r for r, d in zip(runs, draws) if d], [r for r, d in zip(runs, draws) if not d]

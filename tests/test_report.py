@@ -30,7 +30,7 @@ import reports
 import reports.svg
 from benchmark.runner import Case, run_case
 from benchmark.storage import ResultsStore, load_results
-from reports import nsb_figures
+from reports import nsb_figures, nsb_sections
 from reports.figures import active_spans, objective_figure
 from reports.metadata import run_metadata
 from reports.runs import Run, load_runs, mode_groups
@@ -596,7 +596,7 @@ def test_many_robots_draw_the_baseline_once_for_two_solvers(paper_run, tmp_path)
     }
     sur = static[static["solver"] == "sur"].iloc[0].to_dict()
     three = load_runs(static, paper_run["out"]) + [Run(dict(sur, solver="cia"), "cia", "C2", frames["sur"])]
-    assert [[r.name for r in pair] for pair in reports._comparisons([three[0], three[2]], three[1])] == [
+    assert [[r.name for r in pair] for pair in nsb_sections.comparisons([three[0], three[2]], three[1])] == [
         ["sur", "logic"],
         ["cia", "logic"],
     ]

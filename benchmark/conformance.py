@@ -38,8 +38,10 @@ What is checked: the class (name, summary, typed capabilities, options with defa
 ``options_json`` is JSON, ``available()`` is an Availability, ``expand_options`` gives runs that
 construct); compile once and solve twice (status from the allowed set, ``ok`` or ``limit`` on
 these feasible instances, binary SOS1 mode plan of shape (N, n_w), finite controls (N, n_u)
-within bounds, inputs left unchanged, relaxed value <= objective, the switch limit where the
-solver claims ``switch_limits``); ``reset()`` then solving again reproduces the first solve;
+within bounds and held at ``u_init`` unless the solver claims ``continuous_controls``, also on
+``linear`` with a control added; inputs left unchanged, relaxed value <= objective, the switch
+limit where the solver claims ``switch_limits``); ``reset()`` then solving again reproduces the
+first solve, and a solver that claims ``warm_start`` has a ``reset()`` of its own;
 NaN in x0 or p is a ValueError (e.g. ProblemError) or a non-ok status, never a crash from inside
 a backend; open and closed loop through the harness (``benchmark.simulate``) complete without an
 ``error`` step and give finite metrics.
@@ -77,6 +79,7 @@ __all__ = [
     "check_accepts_an_instance",
     "check_bad_input",
     "check_closed_loop",
+    "check_controls_held",
     "check_expand_options",
     "check_open_loop",
     "check_reset",
@@ -123,6 +126,20 @@ def _linear() -> Problem:
         plant_integrator="euler",
         plant_substeps=1,
         t_final_s=0.6,
+    )
+
+
+def _with_a_control(problem: Problem) -> Problem:
+    """``problem`` (one state) with a control added to every mode's rate: u in [-0.5, 0.5], u_init 0.25."""
+    u = ca.SX.sym("u")
+    return dataclasses.replace(
+        problem,
+        u=u,
+        control_names=["rate"],
+        mode_dynamics=[f + u for f in problem.mode_dynamics],
+        u_lb=-0.5,
+        u_ub=0.5,
+        u_init=0.25,
     )
 
 
@@ -217,6 +234,8 @@ def plan_breaches(problem: Problem, sol: Solution, capabilities: Capabilities | 
         out.append("control plan u is not finite")
     elif ((u < problem.u_lb - 1e-6) | (u > problem.u_ub + 1e-6)).any():
         out.append("control plan u is outside [u_lb, u_ub]")
+    elif capabilities is not None and not capabilities.continuous_controls and not np.allclose(u, problem.u_init):
+        out.append("control plan u is not u_init, but the solver does not claim continuous_controls")
     if sol.w_rel is not None and np.shape(sol.w_rel) != (n, nw):
         out.append(f"w_rel has shape {np.shape(sol.w_rel)}, expected {(n, nw)}")
     if sol.x is not None and np.shape(sol.x) != (n + 1, problem.nx):
@@ -320,8 +339,12 @@ def check_solve_twice(solver_name: SolverRef, instance: str, options: Mapping[st
 
 def check_reset(solver_name: SolverRef, instance: str, options: Mapping[str, Any] | None = None) -> None:
     """Solve at x0, then one interval later, ``reset()``, and the first solve again: the same
-    status and plan (what a new closed-loop run relies on)."""
+    status and plan (what a new closed-loop run relies on). A solver that claims ``warm_start``
+    has a ``reset()`` of its own (the default forgets nothing)."""
     problem, compiled, caps, p0, first = _two_solves(solver_name, instance, options)
+    assert not caps.warm_start or type(compiled).reset is not Compiled.reset, (
+        f"capabilities.warm_start, but {type(compiled).__name__} has no reset() of its own to forget the warm start"
+    )
     try:
         compiled.reset()
     except Exception as exc:  # noqa: BLE001
@@ -408,6 +431,21 @@ def check_closed_loop(
     row = metrics(problem, traj)
     for key in ("cost", "max_violation", "switches"):
         assert np.isfinite(row[key]), f"closed loop: metric {key} = {row[key]!r}"
+
+
+def check_controls_held(solver_name: SolverRef, options: Mapping[str, Any] | None = None) -> None:
+    """A solver that does not claim ``continuous_controls`` holds the controls at ``Problem.u_init``
+    (the harness applies a plan's u as it is), on ``linear`` with a control added to its rate."""
+    if registry.get(solver_name).capabilities.continuous_controls:
+        raise NotApplicable(f"{_show(solver_name)} claims continuous_controls: it optimises the controls")
+    problem = _with_a_control(_linear())
+    solver = _solver(solver_name, options)
+    try:
+        compiled = solver.compile(problem)
+    except SolverError as exc:
+        raise NotApplicable(f"{_show(solver_name)} declines linear with a control: {exc}") from exc
+    sol = _solve(compiled, problem.x0, 0.0, problem.p_default.copy(), "solve with a control")
+    _assert_planned(problem, sol, registry.get(solver_name).capabilities, "solve with a control")
 
 
 def check_accepts_an_instance(solver_name: SolverRef, options: Mapping[str, Any] | None = None) -> None:

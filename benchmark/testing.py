@@ -31,6 +31,7 @@ from .conformance import (
     check_accepts_an_instance,
     check_bad_input,
     check_closed_loop,
+    check_controls_held,
     check_expand_options,
     check_open_loop,
     check_reset,
@@ -42,6 +43,7 @@ __all__ = [
     "test_accepts_an_instance",
     "test_bad_input",
     "test_closed_loop",
+    "test_controls_held",
     "test_expand_options",
     "test_open_loop",
     "test_reset",
@@ -79,6 +81,10 @@ def test_solver_class(solver_name: SolverRef, request: pytest.FixtureRequest) ->
 
 def test_accepts_an_instance(solver_name: SolverRef, request: pytest.FixtureRequest) -> None:
     _run(check_accepts_an_instance, solver_name, _options(request))
+
+
+def test_controls_held(solver_name: SolverRef, request: pytest.FixtureRequest) -> None:
+    _run(check_controls_held, solver_name, _options(request))
 
 
 @_INSTANCE

@@ -18,6 +18,7 @@ import solvers
 from benchmark.conformance import (
     check_bad_input,
     check_closed_loop,
+    check_controls_held,
     check_open_loop,
     check_reset,
     check_solve_twice,
@@ -27,7 +28,7 @@ from benchmark.executor import InProcessExecutor, run_cases
 from benchmark.runner import Case, run_case
 from benchmark.testing import *  # noqa: F401,F403 - the suite's test_* functions, run on solver_name
 from solvers import registry
-from solvers.base import Compiled, Solution, Solver
+from solvers.base import Capabilities, Compiled, Solution, Solver
 from tests_helpers import TESTS, run_cli
 
 KNOWN_FAILURES: dict[tuple[str, str], str] = {}
@@ -65,6 +66,8 @@ class _Plan(Compiled):
             w = np.tile(pr.modes_to_w([len(g.modes) - 1 for g in pr.mode_groups]), (pr.n_intervals, 1))
         if self.bend == "mutates":
             x0[...] = 0.0
+        if self.bend == "moves_u":  # within the bounds, but a solver without continuous_controls must hold u_init
+            u = u + 0.1
         if self.bend == "limit_later" and t0_s > 0:  # no plan, a verdict: the later steps fall back
             return Solution("limit", np.full_like(w, np.nan), u, message="no incumbent")
         return Solution("success" if self.bend == "status" else "ok", w, u)
@@ -108,6 +111,12 @@ BROKEN = [
     (_solver("caps", capabilities={"open_loop": True}), check_solver_class, "not a solvers.base.Capabilities"),
     (_solver("required", Options=_Required), check_solver_class, r"Options\(\) must construct"),
     (_solver("nan", compile=lambda self, pr: _CrashesOnNaN(pr)), check_bad_input, "solve raised RuntimeError"),
+    (_solver("moves_u"), check_controls_held, "u is not u_init, but the solver does not claim continuous_controls"),
+    (
+        _solver("warm", capabilities=Capabilities(warm_start=True)),
+        check_reset,
+        r"warm_start, but _Plan_warm has no reset\(\) of its own",
+    ),
 ]
 
 
@@ -119,7 +128,7 @@ def test_the_checks_fail_broken_solvers(solver, check, message):
         (solver, "nsb_encounter", "x0")
         if check is check_bad_input
         else (solver,)
-        if check is check_solver_class
+        if check in (check_solver_class, check_controls_held)
         else (solver, "nsb_encounter")
     )
     with pytest.raises(AssertionError, match=message):

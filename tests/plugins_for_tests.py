@@ -367,3 +367,65 @@ def geared_vehicle(
         plant_integrator="euler",
         plant_substeps=1,
     )
+
+
+# ----------------------------------------------------------------- hooks (tests/test_hooks.py)
+THREADS_ENV = "PLUGIN_TEST_THREADS"
+"""The variable ThreadCappedSolver's hook sets in its workers' environment."""
+
+
+class EnvReportingSolver(Solver):
+    """Says, as a notice at compile time, what $PLUGIN_TEST_THREADS its worker got; plans mode 0."""
+
+    name = "env_reporting"
+
+    def compile(self, problem):
+        import os
+
+        from solvers.base import notify
+
+        notify(f"{self.name}: {THREADS_ENV}={os.environ.get(THREADS_ENV, 'unset')}")
+        return _Fault(problem, lambda: None)
+
+
+class ThreadCappedSolver(EnvReportingSolver):
+    """Caps its (pretend) threads through the hook: $PLUGIN_TEST_THREADS = the cores of one run."""
+
+    name = "thread_capped"
+
+    @classmethod
+    def limit_threads(cls, env, cores):
+        env.setdefault(THREADS_ENV, str(cores))
+
+
+class PluginBaselineSolver(Solver):
+    """A baseline of a plugin: the report draws the other solvers beside it."""
+
+    name = "plugin_baseline"
+    baseline = True
+
+    def compile(self, problem):
+        return _Fault(problem, lambda: None)
+
+
+class NoFiguresSolver(Solver):
+    """Runs that stay out of per-solver trajectory figures when there are others to draw."""
+
+    name = "no_figures"
+    trajectory_figures = False
+
+    def compile(self, problem):
+        return _Fault(problem, lambda: None)
+
+
+class ExplainingSolver(Solver):
+    """Says how its defaults solve a problem (``show SCENARIO``)."""
+
+    name = "explaining"
+
+    @classmethod
+    def explain_defaults(cls, problem):
+        return f"one guess per interval ({problem.n_intervals})"
+
+    def compile(self, problem):
+        return _Fault(problem, lambda: None)

@@ -1,4 +1,5 @@
-"""Solvers: the interface, the registry (entry points) and the built-in backends."""
+"""Solvers: the interface, the registry (entry points), the extension points every plugin and
+built-in declares (:mod:`solvers.hooks`) and the built-in backends."""
 
 from .base import STATUSES, Availability, Capabilities, Compiled, Solution, Solver, SolverError
 from .registry import PluginError, availability, create, get, load_all, names, parse_spec

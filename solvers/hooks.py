@@ -28,9 +28,10 @@ kinds of plugin, each an entry-point group (the built-ins are registered in this
 - **a problem**, group :data:`PROBLEMS_GROUP` (``miocp_bench.problems``, name = scenario): a
   callable whose keyword parameters are the scenario's options and which returns a
   :class:`formulations.Problem`, called by the planner, the worker and the report
-  (:mod:`formulations.registry`). :func:`formulations.builder` names its *family* (the results'
-  ``problem`` column; default: the scenario's name); ``Problem.rule`` is what the ``logic``
-  solver runs.
+  (:mod:`formulations.registry`). ``Problem.name`` is its *family* as the results' ``problem``
+  column spells it (the report's sections and figures go by it; :func:`formulations.builder`
+  names the family a suite's ``problems = [...]`` selects); ``Problem.rule`` is the rule
+  supervisor a baseline solver runs.
 
 - **a problem family's report figures**, group :data:`FIGURES_GROUP` (``miocp_bench.figures``,
   name = the family): a :class:`SectionFigures` callable, see :func:`family_figures`.
@@ -186,7 +187,8 @@ def _figure_entry_points() -> dict[str, EntryPoint]:
 
 def family_figures(family: str) -> SectionFigures | None:
     """The :class:`SectionFigures` registered for problem family ``family`` (the results' ``problem``
-    column), None when it has none; a PluginError when it fails to load or is not callable."""
+    column, ``Problem.name``), None when it has none; a PluginError when it fails to load or is
+    not callable."""
     entry = _figure_entry_points().get(family)
     if entry is None:
         return None

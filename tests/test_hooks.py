@@ -99,11 +99,15 @@ def _word(name: str) -> re.Pattern:
     return re.compile(rf"(?<![A-Za-z0-9_]){re.escape(name)}(?![A-Za-z0-9_])")
 
 
+QUOTED = re.compile(r"`[^`]*`")
+"""A Markdown code span: an example quoted for a reader (e.g. a column's meaning that the docs print)."""
+
+
 def named_built_ins(source: str, names: set[str]) -> list[tuple[int, str, str]]:
     """(line, built-in name, where) for each place ``source`` names one: a string that is a name or
     a spec of one (``"sur"``, ``"cia[max_switches=2]"``), a word of a message that is a name not
-    in ENGLISH (``"sur's defaults"``), an identifier with one as a part (``nsb_figures``,
-    ``_sur_choice``). Documentation is not scanned."""
+    in ENGLISH (``"sur's defaults"``; not in a QUOTED example), an identifier with one as a part
+    (``nsb_figures``, ``_sur_choice``). Documentation is not scanned."""
     tree = ast.parse(source)
     docs = _documentation(tree)
     distinct = {n: _word(n) for n in names - ENGLISH}
@@ -114,7 +118,8 @@ def named_built_ins(source: str, names: set[str]) -> list[tuple[int, str, str]]:
             if text.split("[", 1)[0] in names:
                 found.append((node.lineno, text.split("[", 1)[0], f"string {node.value!r}"))
                 continue
-            found += [(node.lineno, n, f"message {node.value[:60]!r}") for n, w in distinct.items() if w.search(text)]
+            prose = QUOTED.sub("", text)
+            found += [(node.lineno, n, f"message {node.value[:60]!r}") for n, w in distinct.items() if w.search(prose)]
         for identifier in _identifiers(node):
             joined = f"_{identifier.lower()}_"
             found += [
@@ -129,7 +134,7 @@ def test_the_scan_finds_names_in_code_and_ignores_documentation():
         """Module docs may say sur, fixed and nsb."""
         from . import nsb_figures
 
-        LIMIT = 3
+        LIMIT = help_text("the same for every spelling (`sur[max_iter=3]` is `{}`)")
         """So may an attribute's: sur."""
 
         def _sur_choice(solver):

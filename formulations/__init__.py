@@ -1,7 +1,8 @@
 """Problem definitions: the :class:`Problem` type, the NSB task core, and the problem library.
 
-``formulations.build("nsb_static")`` returns a validated :class:`Problem`; ``scenarios()`` lists
-what is registered. Scenarios, built-in ones included, are found through the entry-point group
+``formulations.build("nsb_static")`` returns a validated :class:`Problem` (the optimal control
+problem, with its :class:`ScenarioSettings`: discretisation, plant simulation, run length);
+``scenarios()`` lists what is registered. Scenarios, built-in ones included, are found through the entry-point group
 ``miocp_bench.problems`` (:mod:`formulations.registry`), so a package of your own adds its
 problems without touching this one; ``module:function`` works without registering anything.
 """
@@ -13,17 +14,21 @@ from .mode_rules import ModeRules
 from .parts import RuleSupervisor
 from .problem import Agent, ModeGroup, PathConstraint, Problem, ProblemError
 from .registry import ProblemPluginError, Scenario, builder, keyword_options
+from .settings import Discretisation, PlantSimulation, ScenarioSettings
 
 __all__ = [
     "Agent",
+    "Discretisation",
     "ModeRules",
     "ModeGroup",
     "PathConstraint",
+    "PlantSimulation",
     "Problem",
     "ProblemError",
     "ProblemPluginError",
     "RuleSupervisor",
     "Scenario",
+    "ScenarioSettings",
     "build",
     "builder",
     "get",

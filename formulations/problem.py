@@ -14,26 +14,41 @@ group is active). The paper's convex combination (Chen et al. 2020, eq. 7) is th
 f0 = 0. Path constraints g(x, u, p, t) >= 0 are hard, or soft with a slack s >= 0, g + s >= 0
 and the penalty weight * s**2 added to the stage cost (eqs. 11c-d).
 
-Everything is validated when the object is built: a malformed definition raises
-:class:`ProblemError` whose message names the offending field.
+Everything is validated when the object is built (:mod:`formulations.problem_checks`): a
+malformed definition raises :class:`ProblemError` whose message names the offending field. How the
+scenario runs around the problem (the NLP's integrator, the plant simulation, the run length) is
+its ``settings`` (:mod:`formulations.settings`).
 """
 
 from __future__ import annotations
 
-import math
+import copy
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, fields
 from functools import cached_property
 
 import casadi as ca
 import numpy as np
 
+from . import problem_checks as checks
 from .errors import ProblemError
-from .limits import check_grid
 from .mode_rules import ModeRules
 from .parts import Agent, Environment, ModeGroup, PathConstraint, RuleSupervisor
+from .problem_checks import Numbers, as_column, check_finite
+from .settings import INTEGRATORS, ScenarioSettings
 
-INTEGRATORS = ("euler", "rk4")
+__all__ = [
+    "INTEGRATORS",
+    "Agent",
+    "Environment",
+    "ModeGroup",
+    "PathConstraint",
+    "Problem",
+    "ProblemError",
+    "RuleSupervisor",
+    "ScenarioSettings",
+    "mode_changes",
+]
 
 
 def mode_changes(active: np.ndarray, previous: np.ndarray | int | None = None) -> np.ndarray:
@@ -50,40 +65,7 @@ def mode_changes(active: np.ndarray, previous: np.ndarray | int | None = None) -
     return counts[0] if squeeze else counts
 
 
-def _as_column(value, length: int, field_name: str, default: float | None = None) -> np.ndarray:
-    if value is None:
-        if default is None:
-            raise ProblemError(f"{field_name}: a value is required")
-        value = default
-    try:
-        arr = np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
-        raise ProblemError(f"{field_name}: expected numbers, got {value!r}") from None
-    if arr.ndim == 0:
-        arr = np.full(length, float(arr))
-    arr = arr.reshape(-1) if arr.ndim == 2 and 1 in arr.shape else arr
-    if arr.shape != (length,):
-        raise ProblemError(f"{field_name}: expected shape ({length},), got {np.shape(value)}")
-    return arr.copy()
-
-
-def _check_finite(arr: np.ndarray, field_name: str, allow_inf: bool = False) -> None:
-    bad = np.isnan(arr) if allow_inf else ~np.isfinite(arr)
-    if bad.any():
-        raise ProblemError(
-            f"{field_name}: contains {'NaN' if allow_inf else 'NaN or inf'} at index {int(np.flatnonzero(bad)[0])}"
-        )
-
-
-def _symbols(name: str, expr: ca.SX, size_name: str) -> ca.SX:
-    if not isinstance(expr, ca.SX):
-        raise ProblemError(f"{name}: expected a casadi.SX column of symbols, got {type(expr).__name__}")
-    if expr.numel() and (expr.size2() != 1 or not expr.is_valid_input()):
-        raise ProblemError(f"{name}: must be a column of purely symbolic casadi.SX entries ({size_name})")
-    return expr
-
-
-@dataclass(eq=False)
+@dataclass(eq=False, init=False)
 class Problem:
     """A mixed-integer optimal control problem on a uniform grid of N intervals over [t0, t0 + T].
 
@@ -92,6 +74,15 @@ class Problem:
     expressions of ``t``, the absolute time in seconds). Numbers: ``x0`` initial state, bounds,
     ``p_default``. Grid: ``horizon_s`` (T) and ``n_intervals`` (N); the sample time of the closed
     loop is ``dt_s = T / N`` (paper: MPC at 20 Hz, T = 3 s, N = 60).
+
+    What is not the OCP but how its scenario runs is ``settings`` (:class:`ScenarioSettings`: the
+    NLP's integrator and sub-steps, the plant's, the closed-loop run length). The keywords
+    ``integrator``, ``substeps``, ``plant_integrator``, ``plant_substeps`` and ``t_final_s`` are
+    accepted too and go into it (over ``settings`` where both are given); the properties of those
+    names read it.
+
+    The constructor takes numbers as lists, scalars or arrays and expressions as SX or numbers;
+    once built, every attribute has its one type (float arrays, SX columns, lists, tuples).
     """
 
     name: str
@@ -99,249 +90,152 @@ class Problem:
     x: ca.SX
     w: ca.SX
     t: ca.SX
-    mode_dynamics: Sequence[ca.SX | ca.DM]
+    mode_dynamics: list[ca.SX]
     mode_groups: Sequence[ModeGroup]
     state_names: Sequence[str]
-    x0: Sequence[float] | np.ndarray
+    x0: np.ndarray
     horizon_s: float
     n_intervals: int
-    stage_cost: ca.SX | float
-    terminal_cost: ca.SX | float = 0.0
-    mode_costs: Sequence[ca.SX] | None = None
-    drift: ca.SX | None = None
-    u: ca.SX = field(default_factory=lambda: ca.SX(0, 1))
-    p: ca.SX = field(default_factory=lambda: ca.SX(0, 1))
-    control_names: Sequence[str] = ()
-    parameter_names: Sequence[str] = ()
-    x_lb: Sequence[float] | np.ndarray | float | None = None
-    x_ub: Sequence[float] | np.ndarray | float | None = None
-    u_lb: Sequence[float] | np.ndarray | float | None = None
-    u_ub: Sequence[float] | np.ndarray | float | None = None
-    u_init: Sequence[float] | np.ndarray | float | None = None
-    p_default: Sequence[float] | np.ndarray | None = None
-    path_constraints: Sequence[PathConstraint] = ()
-    terminal_constraints: Sequence[PathConstraint] = ()
+    stage_cost: ca.SX
+    terminal_cost: ca.SX
+    mode_costs: list[ca.SX]
+    """Stage cost L_j of each mode (zeros where not given): the stage cost is L + sum_j w_j L_j."""
+    drift: ca.SX
+    """f0, the dynamics without a mode's term (zeros where not given)."""
+    u: ca.SX
+    p: ca.SX
+    control_names: Sequence[str]
+    parameter_names: Sequence[str]
+    x_lb: np.ndarray
+    x_ub: np.ndarray
+    u_lb: np.ndarray
+    u_ub: np.ndarray
+    u_init: np.ndarray
+    p_default: np.ndarray
+    path_constraints: list[PathConstraint]
+    terminal_constraints: list[PathConstraint]
     """Hard constraints g(x, p, t) >= 0 on the last node of the horizon (e.g. Fuller's x(1) = x_T as
     two inequalities); they must not depend on u or w. Open-loop metrics check them on the final state."""
-    outputs: Mapping[str, ca.SX] = field(default_factory=dict)
-    agents: Sequence[Agent] = ()
-    rule: RuleSupervisor | None = None
-    environment: Environment | None = None
-    integrator: str = "euler"
-    substeps: int = 1
-    plant_integrator: str = "rk4"
-    plant_substeps: int = 4
-    t_final_s: float | None = None
-    max_switches: int | Sequence[int] | None = None
-    mode_rules: ModeRules | None = None
+    outputs: dict[str, ca.SX]
+    agents: Sequence[Agent]
+    rule: RuleSupervisor | None
+    environment: Environment | None
+    max_switches: tuple[int, ...] | None
+    """The switch limit of each mode group (the ``cia`` solver's), None for none."""
+    mode_rules: ModeRules | None
     """Dwell times, up-time budgets, allowed transitions, forbidden times (:mod:`formulations.mode_rules`)."""
-    free_end_time: tuple[float, float] | None = None
+    free_end_time: tuple[float, float] | None
     """(T_min_s, T_max_s): the horizon's length T is a decision variable in these bounds (``horizon_s``
     its first guess; time-scaling transcription, intervals of T / N). The terminal cost and terminal
     constraints are evaluated at t = T, so ``terminal_cost=t`` minimises T. Open loop only."""
-    description: str = ""
-    metadata: Mapping[str, object] = field(default_factory=dict)
+    description: str
+    metadata: Mapping[str, object]
+    settings: ScenarioSettings
+    """How the scenario runs around the OCP: discretisation, plant simulation, run length."""
 
-    def __post_init__(self) -> None:
-        self._validate_grid()
-        self._validate_symbols()
-        self._validate_numbers()
-        self._validate_expressions()
-        if self.mode_rules is not None:
-            if not isinstance(self.mode_rules, ModeRules):
-                raise ProblemError(f"mode_rules: expected a ModeRules, got {type(self.mode_rules).__name__}")
+    def __init__(
+        self,
+        name: str,
+        scenario: str,
+        x: ca.SX,
+        w: ca.SX,
+        t: ca.SX,
+        mode_dynamics: Sequence[ca.SX | ca.DM],
+        mode_groups: Sequence[ModeGroup],
+        state_names: Sequence[str],
+        x0: Sequence[float] | np.ndarray,
+        horizon_s: float,
+        n_intervals: int,
+        stage_cost: ca.SX | float,
+        terminal_cost: ca.SX | float = 0.0,
+        mode_costs: Sequence[ca.SX | float] | None = None,
+        drift: ca.SX | None = None,
+        u: ca.SX | None = None,
+        p: ca.SX | None = None,
+        control_names: Sequence[str] = (),
+        parameter_names: Sequence[str] = (),
+        x_lb: Numbers = None,
+        x_ub: Numbers = None,
+        u_lb: Numbers = None,
+        u_ub: Numbers = None,
+        u_init: Numbers = None,
+        p_default: Sequence[float] | np.ndarray | None = None,
+        path_constraints: Sequence[PathConstraint] = (),
+        terminal_constraints: Sequence[PathConstraint] = (),
+        outputs: Mapping[str, ca.SX] | None = None,
+        agents: Sequence[Agent] = (),
+        rule: RuleSupervisor | None = None,
+        environment: Environment | None = None,
+        integrator: str | None = None,
+        substeps: int | None = None,
+        plant_integrator: str | None = None,
+        plant_substeps: int | None = None,
+        t_final_s: float | None = None,
+        max_switches: int | Sequence[int] | None = None,
+        mode_rules: ModeRules | None = None,
+        free_end_time: tuple[float, float] | None = None,
+        description: str = "",
+        metadata: Mapping[str, object] | None = None,
+        settings: ScenarioSettings | None = None,
+    ) -> None:
+        self.name, self.scenario, self.description = name, scenario, description
+        self.metadata = {} if metadata is None else metadata
+        self.x, self.w, self.t = x, w, t
+        self.u = ca.SX(0, 1) if u is None else u
+        self.p = ca.SX(0, 1) if p is None else p
+        self.mode_groups, self.state_names = mode_groups, state_names
+        self.control_names, self.parameter_names = control_names, parameter_names
+        self.agents, self.rule, self.environment = agents, rule, environment
+        self.horizon_s, self.n_intervals, self.free_end_time = checks.grid(horizon_s, n_intervals, free_end_time)
+        if settings is not None and not isinstance(settings, ScenarioSettings):
+            raise ProblemError(f"settings: expected a ScenarioSettings, got {type(settings).__name__}")
+        self.settings = (settings or ScenarioSettings()).override(
+            integrator, substeps, plant_integrator, plant_substeps, t_final_s
+        )
+        checks.check_settings(self)
+        checks.check_symbols(self, len(mode_dynamics))
+        self.max_switches = checks.switch_limits(max_switches, self.n_groups)
+        checks.set_numbers(self, x0, (x_lb, x_ub, u_lb, u_ub), u_init, p_default)
+        checks.set_expressions(
+            self,
+            (mode_dynamics, drift),
+            (stage_cost, terminal_cost, mode_costs),
+            (path_constraints, terminal_constraints),
+            {} if outputs is None else outputs,
+        )
+        self.mode_rules = mode_rules
+        if mode_rules is not None:
+            if not isinstance(mode_rules, ModeRules):
+                raise ProblemError(f"mode_rules: expected a ModeRules, got {type(mode_rules).__name__}")
             if self.free_end_time is not None:  # durations on a grid of T / N are not linear in the modes
                 raise ProblemError("mode_rules: not with a free end time (their durations need a fixed grid)")
-            self.mode_rules.check(self)
+            mode_rules.check(self)
 
-    # ----------------------------------------------------------------- validation
-    def _validate_grid(self) -> None:
-        if not isinstance(self.horizon_s, (int, float)) or not math.isfinite(self.horizon_s) or self.horizon_s <= 0:
-            raise ProblemError(f"horizon_s: must be a finite number > 0, got {self.horizon_s!r}")
-        if (
-            isinstance(self.n_intervals, bool)
-            or not isinstance(self.n_intervals, (int, np.integer))
-            or self.n_intervals < 1
-        ):
-            raise ProblemError(f"n_intervals: must be an integer >= 1, got {self.n_intervals!r}")
-        self.n_intervals = int(self.n_intervals)
-        self.horizon_s = float(self.horizon_s)
-        if self.free_end_time is not None:
-            bounds = tuple(self.free_end_time) if isinstance(self.free_end_time, (tuple, list)) else ()
-            if not (len(bounds) == 2 and all(isinstance(b, (int, float)) and math.isfinite(b) for b in bounds)
-                    and 0 < bounds[0] <= self.horizon_s <= bounds[1]):  # fmt: skip
-                raise ProblemError(
-                    f"free_end_time: expected (T_min_s, T_max_s) with 0 < T_min_s <= horizon_s <= T_max_s, "
-                    f"got {self.free_end_time!r} (horizon_s = {self.horizon_s})"
-                )
-            self.free_end_time = (float(bounds[0]), float(bounds[1]))
-        for name in ("integrator", "plant_integrator"):
-            if getattr(self, name) not in INTEGRATORS:
-                raise ProblemError(
-                    f"{name}: unknown integrator {getattr(self, name)!r} (known: {', '.join(INTEGRATORS)})"
-                )
-        for name in ("substeps", "plant_substeps"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
-                raise ProblemError(f"{name}: must be an integer >= 1, got {value!r}")
-        if self.t_final_s is not None and (not math.isfinite(self.t_final_s) or self.t_final_s < self.dt_s):
-            raise ProblemError(f"t_final_s: must be at least one sample ({self.dt_s} s), got {self.t_final_s!r}")
-        check_grid(
-            self.n_intervals,
-            int(self.substeps),
-            int(self.plant_substeps),
-            (self.t_final_s or self.horizon_s) / self.dt_s,
-        )
+    # ----------------------------------------------------------------- settings, by their former names
+    @property
+    def integrator(self) -> str:
+        """The NLP's integrator, ``settings.discretisation.integrator``."""
+        return self.settings.discretisation.integrator
 
-    def _validate_symbols(self) -> None:
-        _symbols("x", self.x, "states")
-        _symbols("w", self.w, "modes")
-        _symbols("u", self.u, "controls")
-        _symbols("p", self.p, "parameters")
-        if not (isinstance(self.t, ca.SX) and self.t.numel() == 1 and self.t.is_valid_input()):
-            raise ProblemError("t: must be a scalar casadi.SX symbol (absolute time in s)")
-        if self.nx < 1:
-            raise ProblemError("x: a problem needs at least one state")
-        if len(self.state_names) != self.nx:
-            raise ProblemError(f"state_names: expected {self.nx} names, got {len(self.state_names)}")
-        if len(self.control_names) not in (0, self.nu) or (self.nu and not self.control_names):
-            raise ProblemError(f"control_names: expected {self.nu} names, got {len(self.control_names)}")
-        if len(self.parameter_names) != self.np_:
-            raise ProblemError(f"parameter_names: expected {self.np_} names, got {len(self.parameter_names)}")
-        if not self.mode_groups:
-            raise ProblemError("mode_groups: at least one SOS1 group of modes is required")
-        for g, group in enumerate(self.mode_groups):
-            if not group.modes:
-                raise ProblemError(f"mode_groups[{g}] ({group.name}): has no modes")
-            if len(set(group.modes)) != len(group.modes):
-                raise ProblemError(f"mode_groups[{g}] ({group.name}): mode names must be unique, got {group.modes}")
-        n_modes = sum(len(g.modes) for g in self.mode_groups)
-        if self.nw != n_modes:
-            raise ProblemError(f"w: {self.nw} mode symbols but mode_groups declare {n_modes} modes")
-        if len(self.mode_dynamics) != self.nw:
-            raise ProblemError(
-                f"mode_dynamics: expected one vector field per mode ({self.nw}), got {len(self.mode_dynamics)}"
-            )
-        for a, agent in enumerate(self.agents):
-            if not 0 <= agent.mode_group < len(self.mode_groups):
-                raise ProblemError(f"agents[{a}] ({agent.name}): mode_group {agent.mode_group} out of range")
-            for label, idx, size in (
-                ("states", agent.states, self.nx),
-                ("parameters", agent.parameters, self.np_),
-                ("controls", agent.controls, self.nu),
-            ):
-                if any(not 0 <= i < size for i in idx):
-                    raise ProblemError(f"agents[{a}] ({agent.name}): {label} index out of range 0..{size - 1}")
+    @property
+    def substeps(self) -> int:
+        """The NLP's integrator steps per interval, ``settings.discretisation.substeps``."""
+        return self.settings.discretisation.substeps
 
-    def _validate_numbers(self) -> None:
-        if self.max_switches is not None:
-            limits = (
-                np.broadcast_to(np.asarray(self.max_switches), (self.n_groups,))
-                if np.ndim(self.max_switches) == 0
-                else np.asarray(self.max_switches)
-            )
-            if limits.shape != (self.n_groups,) or not np.issubdtype(limits.dtype, np.integer) or (limits < 0).any():
-                raise ProblemError(
-                    f"max_switches: expected an integer >= 0 or one per mode group ({self.n_groups}), "
-                    f"got {self.max_switches!r}"
-                )
-            self.max_switches = tuple(int(v) for v in limits)
-        self.x0 = _as_column(self.x0, self.nx, "x0")
-        _check_finite(self.x0, "x0")
-        self.x_lb = _as_column(self.x_lb, self.nx, "x_lb", -np.inf)
-        self.x_ub = _as_column(self.x_ub, self.nx, "x_ub", np.inf)
-        self.u_lb = _as_column(self.u_lb, self.nu, "u_lb", -np.inf)
-        self.u_ub = _as_column(self.u_ub, self.nu, "u_ub", np.inf)
-        for name in ("x_lb", "x_ub", "u_lb", "u_ub"):
-            _check_finite(getattr(self, name), name, allow_inf=True)
-        for lo, hi in (("x_lb", "x_ub"), ("u_lb", "u_ub")):
-            if (getattr(self, lo) > getattr(self, hi)).any():
-                raise ProblemError(
-                    f"{lo}: lower bound above {hi} at index {int(np.argmax(getattr(self, lo) > getattr(self, hi)))}"
-                )
-        outside = (self.x0 < self.x_lb) | (self.x0 > self.x_ub)
-        if outside.any():
-            i = int(np.flatnonzero(outside)[0])
-            raise ProblemError(
-                f"x0: {self.state_names[i]} = {self.x0[i]} is outside its bounds [{self.x_lb[i]}, {self.x_ub[i]}]"
-            )
-        mid = np.where(np.isfinite(self.u_lb) & np.isfinite(self.u_ub), 0.5 * (self.u_lb + self.u_ub), 0.0)
-        self.u_init = (
-            _as_column(self.u_init, self.nu, "u_init", 0.0)
-            if self.u_init is not None
-            else np.clip(mid, self.u_lb, self.u_ub)
-        )
-        _check_finite(self.u_init, "u_init")
-        self.p_default = _as_column(self.p_default, self.np_, "p_default", 0.0 if self.np_ == 0 else None)
-        _check_finite(self.p_default, "p_default")
+    @property
+    def plant_integrator(self) -> str:
+        """The plant's integrator, ``settings.plant.integrator``."""
+        return self.settings.plant.integrator
 
-    def _validate_expressions(self) -> None:
-        allowed = ca.vertcat(self.x, self.u, self.p, self.t, self.w)
+    @property
+    def plant_substeps(self) -> int:
+        """The plant's integrator steps per sample, ``settings.plant.substeps``."""
+        return self.settings.plant.substeps
 
-        def check(name: str, expr, rows: int | None, cols: int = 1, with_w: bool = False) -> ca.SX:
-            expr = ca.SX(expr)
-            if rows is not None and expr.shape != (rows, cols):
-                raise ProblemError(f"{name}: expected shape ({rows}, {cols}), got {expr.shape}")
-            if expr.size2() != cols:
-                raise ProblemError(f"{name}: expected a column, got shape {expr.shape}")
-            # by identity, not by name: a symbol of another problem may share a state's name
-            foreign = {str(s) for s in ca.symvar(expr) if not ca.depends_on(allowed, s)}
-            if foreign:
-                raise ProblemError(
-                    f"{name}: depends on symbols that are not states, controls, parameters or t: {sorted(foreign)}"
-                )
-            if not with_w and expr.numel() and ca.depends_on(expr, self.w):
-                raise ProblemError(
-                    f"{name}: must not depend on the modes w "
-                    "(outer convexification puts w only in front of the mode dynamics)"
-                )
-            return expr
-
-        self.mode_dynamics = [check(f"mode_dynamics[{j}]", f, self.nx) for j, f in enumerate(self.mode_dynamics)]
-        self.drift = check("drift", self.drift if self.drift is not None else ca.SX.zeros(self.nx), self.nx)
-        self.stage_cost = check("stage_cost", self.stage_cost, 1)
-        self.terminal_cost = check("terminal_cost", self.terminal_cost, 1)
-        if self.mode_costs is None:
-            self.mode_costs = [ca.SX(0.0)] * self.nw
-        if len(self.mode_costs) != self.nw:
-            raise ProblemError(f"mode_costs: expected one stage cost per mode ({self.nw}), got {len(self.mode_costs)}")
-        self.mode_costs = [check(f"mode_costs[{j}]", c, 1) for j, c in enumerate(self.mode_costs)]
-        checked = []
-        for c, con in enumerate(self.path_constraints):
-            label = f"path_constraints[{c}] ({con.name})"
-            expr = check(label, con.expr, None)
-            weight = _as_column(con.slack_weight, expr.numel(), f"{label}.slack_weight")
-            _check_finite(weight, f"{label}.slack_weight")
-            if (weight < 0).any():
-                raise ProblemError(f"{label}.slack_weight: must be >= 0")
-            if con.mode is not None:
-                self.global_mode_index(con.mode, f"{label}.mode")
-            checked.append(PathConstraint(con.name, expr, con.soft, tuple(weight), con.mode))
-        self.path_constraints = checked
-        terminal = []
-        for c, con in enumerate(self.terminal_constraints):
-            label = f"terminal_constraints[{c}] ({con.name})"
-            if con.soft:
-                raise ProblemError(f"{label}: terminal constraints are hard; put a soft one in terminal_cost")
-            if con.mode is not None:
-                raise ProblemError(f"{label}.mode: no mode is on at the end of the horizon; use a path constraint")
-            expr = check(label, con.expr, None)
-            if self.nu and expr.numel() and ca.depends_on(expr, self.u):
-                raise ProblemError(f"{label}: must not depend on the controls u (the last node has none)")
-            terminal.append(PathConstraint(con.name, expr))
-        self.terminal_constraints = terminal
-        self.outputs = {k: check(f"outputs[{k!r}]", v, None) for k, v in self.outputs.items()}
-        w_mid = np.concatenate([np.full(len(g.modes), 1.0 / len(g.modes)) for g in self.mode_groups])
-        assert self.u_init is not None and self.p_default is not None  # arrays since _validate_numbers
-        at_x0 = (self.x0, self.u_init, self.p_default, 0.0)
-        xdot = np.asarray(self.xdot_function(self.x0, w_mid, self.u_init, self.p_default, 0.0))
-        if not np.isfinite(xdot).all():
-            raise ProblemError("mode_dynamics: evaluate to NaN or inf at x0 with the default parameters")
-        for name, fn in (("stage_cost", self.stage_cost_function), ("mode_costs", self.mode_cost_function)):
-            if not np.isfinite(np.asarray(fn(*at_x0))).all():
-                raise ProblemError(f"{name}: evaluates to NaN or inf at x0 with the default parameters")
-        if not np.isfinite(np.asarray(self.terminal_cost_function(self.x0, self.p_default, 0.0))).all():
-            raise ProblemError("terminal_cost: evaluates to NaN or inf at x0 with the default parameters")
+    @property
+    def t_final_s(self) -> float | None:
+        """The closed-loop run length in s (None: one horizon), ``settings.t_final_s``."""
+        return self.settings.t_final_s
 
     # ----------------------------------------------------------------- sizes and grid
     @cached_property
@@ -427,7 +321,6 @@ class Problem:
     @cached_property
     def xdot_expr(self) -> ca.SX:
         """x' = f0 + sum_j w_j f_j as one expression."""
-        assert self.drift is not None  # _validate_expressions sets it (zeros if not given)
         out = self.drift
         for j, f in enumerate(self.mode_dynamics):
             out = out + self.w[j] * f
@@ -448,7 +341,6 @@ class Problem:
     @cached_property
     def mode_cost_function(self) -> ca.Function:
         """Stage cost of each mode, (n_w x 1): the stage cost is L + sum_j w_j L_j."""
-        assert self.mode_costs is not None  # _validate_expressions sets it (zeros if not given)
         return ca.Function(
             "mode_costs",
             [self.x, self.u, self.p, self.t],
@@ -531,14 +423,14 @@ class Problem:
 
     def check_params(self, p: np.ndarray, field_name: str = "p") -> np.ndarray:
         """Validate a parameter vector given at solve time (shape and finiteness)."""
-        p = _as_column(p, self.np_, field_name)
-        _check_finite(p, field_name)
+        p = as_column(p, self.np_, field_name)
+        check_finite(p, field_name)
         return p
 
     def check_state(self, x: np.ndarray, field_name: str = "x0") -> np.ndarray:
         """Validate a state vector given at solve time (shape and finiteness)."""
-        x = _as_column(x, self.nx, field_name)
-        _check_finite(x, field_name)
+        x = as_column(x, self.nx, field_name)
+        check_finite(x, field_name)
         return x
 
     def separability(self) -> str:
@@ -593,7 +485,18 @@ class Problem:
         return owner
 
     def with_changes(self, **changes) -> Problem:
-        """A copy with some fields replaced, validated again (e.g. ``with_changes(n_intervals=20)``)."""
-        fields = {k: getattr(self, k) for k in self.__dataclass_fields__}
-        fields.update(changes)
-        return Problem(**fields)
+        """A copy with some fields replaced, validated again (e.g. ``with_changes(n_intervals=20)``;
+        ``integrator=`` and the other settings keywords change ``settings``)."""
+        values = {f.name: getattr(self, f.name) for f in fields(self)}
+        values.update(changes)
+        return Problem(**values)
+
+    def with_settings(self, settings: ScenarioSettings) -> Problem:
+        """A copy with other settings, the OCP shared (not rebuilt: settings do not enter it),
+        checked against the grid (run length, sub-step limits)."""
+        if not isinstance(settings, ScenarioSettings):
+            raise ProblemError(f"settings: expected a ScenarioSettings, got {type(settings).__name__}")
+        other = copy.copy(self)
+        other.settings = settings
+        checks.check_settings(other)
+        return other

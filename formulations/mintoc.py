@@ -36,6 +36,7 @@ import casadi as ca
 
 from .problem import ModeGroup, PathConstraint, Problem
 from .registry import builder
+from .settings import Discretisation, PlantSimulation, ScenarioSettings
 
 EULER_SUBSTEPS = 120
 """Explicit Euler steps per control interval: 12000 steps on [0, 12] for N = 100 (our reading of
@@ -49,13 +50,14 @@ LOTKA_VOLTERRA_REFERENCE = {
 }
 
 
-@builder("lotka_volterra", "mintOC Lotka-Volterra fishing, w in {0, 1}, Euler N = 100")
+@builder(
+    "lotka_volterra",
+    "mintOC Lotka-Volterra fishing, w in {0, 1}, Euler N = 100",
+    discretisation=Discretisation("euler", EULER_SUBSTEPS),
+    plant=PlantSimulation("euler", EULER_SUBSTEPS),
+)
 def lotka_volterra(
     n_intervals: int = 100,
-    integrator: str = "euler",
-    substeps: int = EULER_SUBSTEPS,
-    plant_integrator: str = "euler",
-    plant_substeps: int = EULER_SUBSTEPS,
     c0: float = 0.4,
     c1: float = 0.2,
     horizon_s: float = 12.0,
@@ -81,12 +83,8 @@ def lotka_volterra(
         x_lb=0.0,
         horizon_s=horizon_s,
         n_intervals=n_intervals,
-        t_final_s=horizon_s,
+        settings=ScenarioSettings(t_final_s=horizon_s),
         stage_cost=(x[0] - 1) ** 2 + (x[1] - 1) ** 2,
-        integrator=integrator,
-        substeps=substeps,
-        plant_integrator=plant_integrator,
-        plant_substeps=plant_substeps,
         max_switches=max_switches,
         description="Lotka-Volterra fishing (mintOC)",
         metadata={"reference": LOTKA_VOLTERRA_REFERENCE},
@@ -100,13 +98,14 @@ LOTKA_VOLTERRA_MULTIMODE_REFERENCE = {"relaxed": 1.82875272, "cia": 1.82878681}
 """mintOC, n_t = 12000 time steps on n_u = 400 control intervals (our N = 400, RK4)."""
 
 
-@builder("lotka_volterra_multimode", "mintOC Lotka-Volterra with three fishing options (SOS1), RK4 N = 400")
+@builder(
+    "lotka_volterra_multimode",
+    "mintOC Lotka-Volterra with three fishing options (SOS1), RK4 N = 400",
+    discretisation=Discretisation("rk4", 1),
+    plant=PlantSimulation("rk4", 4),
+)
 def lotka_volterra_multimode(
     n_intervals: int = 400,
-    integrator: str = "rk4",
-    substeps: int = 1,
-    plant_integrator: str = "rk4",
-    plant_substeps: int = 4,
     horizon_s: float = 12.0,
     max_switches: int | None = None,
 ) -> Problem:
@@ -149,12 +148,8 @@ def lotka_volterra_multimode(
         x_lb=0.0,
         horizon_s=horizon_s,
         n_intervals=n_intervals,
-        t_final_s=horizon_s,
+        settings=ScenarioSettings(t_final_s=horizon_s),
         stage_cost=(x[0] - 1) ** 2 + (x[1] - 1) ** 2,
-        integrator=integrator,
-        substeps=substeps,
-        plant_integrator=plant_integrator,
-        plant_substeps=plant_substeps,
         max_switches=max_switches,
         description="Lotka-Volterra fishing with three fishing options (mintOC)",
         metadata={"reference": LOTKA_VOLTERRA_MULTIMODE_REFERENCE},
@@ -169,13 +164,14 @@ the copy we read). It matches the constraint on the first state x1 >= 0.4 (we ge
 with x2 >= 0.4 instead the relaxed value would be 0.9894."""
 
 
-@builder("egerstedt", "mintOC Egerstedt: 3 linear modes, hard x1 >= 0.4, RK4 N = 40")
+@builder(
+    "egerstedt",
+    "mintOC Egerstedt: 3 linear modes, hard x1 >= 0.4, RK4 N = 40",
+    discretisation=Discretisation("rk4", 4),
+    plant=PlantSimulation("rk4", 10),
+)
 def egerstedt(
     n_intervals: int = 40,
-    integrator: str = "rk4",
-    substeps: int = 4,
-    plant_integrator: str = "rk4",
-    plant_substeps: int = 10,
     max_switches: int | None = None,
     x1_min: float = EGERSTEDT_X1_MIN,
 ) -> Problem:
@@ -219,13 +215,9 @@ def egerstedt(
         x0=[0.5, 0.5],
         horizon_s=1.0,
         n_intervals=n_intervals,
-        t_final_s=1.0,
+        settings=ScenarioSettings(t_final_s=1.0),
         stage_cost=x[0] ** 2 + x[1] ** 2,
         path_constraints=[PathConstraint("x1_min", x[0] - x1_min)],
-        integrator=integrator,
-        substeps=substeps,
-        plant_integrator=plant_integrator,
-        plant_substeps=plant_substeps,
         max_switches=max_switches,
         description="Egerstedt standard problem (mintOC), x1 >= 0.4",
         metadata={"reference": EGERSTEDT_REFERENCE},
@@ -242,13 +234,14 @@ DOUBLE_TANK_REFERENCE = {"minlp_gekko_apopt": 4.767757}
 solution on another discretisation, so only an upper bound of sorts for ours); no relaxed value published."""
 
 
-@builder("double_tank", "mintOC double tank: inflow 1 or 2, track level 3, RK4 N = 100")
+@builder(
+    "double_tank",
+    "mintOC double tank: inflow 1 or 2, track level 3, RK4 N = 100",
+    discretisation=Discretisation("rk4", 2),
+    plant=PlantSimulation("rk4", 10),
+)
 def double_tank(
     n_intervals: int = 100,
-    integrator: str = "rk4",
-    substeps: int = 2,
-    plant_integrator: str = "rk4",
-    plant_substeps: int = 10,
     max_switches: int | None = None,
     horizon_s: float = 10.0,
     k1: float = 2.0,
@@ -285,12 +278,8 @@ def double_tank(
         x_lb=DOUBLE_TANK_MIN_LEVEL,
         horizon_s=horizon_s,
         n_intervals=n_intervals,
-        t_final_s=horizon_s,
+        settings=ScenarioSettings(t_final_s=horizon_s),
         stage_cost=k1 * (x[1] - k2) ** 2,
-        integrator=integrator,
-        substeps=substeps,
-        plant_integrator=plant_integrator,
-        plant_substeps=plant_substeps,
         max_switches=max_switches,
         description="double tank (mintOC), inflow 1 or 2",
         metadata={"reference": DOUBLE_TANK_REFERENCE},
@@ -307,13 +296,14 @@ FULLER_SOFT_REFERENCE = {"relaxed": 1.45412214e-05, "cia": 2.40273813e-05}
 CIA values with n_t = 6000, n_u = 150 (Radau collocation in ampl_mintoc)."""
 
 
-@builder("fuller", "mintOC Fuller's problem, hard x(1) = (0.01, 0): chattering, RK4 N = 100")
+@builder(
+    "fuller",
+    "mintOC Fuller's problem, hard x(1) = (0.01, 0): chattering, RK4 N = 100",
+    discretisation=Discretisation("rk4", 1),
+    plant=PlantSimulation("rk4", 4),
+)
 def fuller(
     n_intervals: int = 100,
-    integrator: str = "rk4",
-    substeps: int = 1,
-    plant_integrator: str = "rk4",
-    plant_substeps: int = 4,
     max_switches: int | None = None,
     soft: bool = False,
     terminal_weight: float = 1.0,
@@ -359,14 +349,10 @@ def fuller(
         x0=list(FULLER_X_START),
         horizon_s=1.0,
         n_intervals=n_intervals,
-        t_final_s=1.0,
+        settings=ScenarioSettings(t_final_s=1.0),
         stage_cost=x[0] ** 2,
         terminal_cost=terminal_cost,
         terminal_constraints=terminal,
-        integrator=integrator,
-        substeps=substeps,
-        plant_integrator=plant_integrator,
-        plant_substeps=plant_substeps,
         max_switches=max_switches,
         description=f"Fuller's problem (mintOC), x(1) = (0.01, 0) {'as a quadratic penalty' if soft else 'hard'}",
         metadata={"reference": FULLER_SOFT_REFERENCE if soft else FULLER_REFERENCE},
@@ -428,13 +414,14 @@ def f8_rhs(x: ca.SX, v: ca.SX | float) -> ca.SX:
     )
 
 
-@builder("f8_aircraft", "mintOC F-8 aircraft, v in {-xi, xi}, fixed T = 3.78086 s, min ||x(T)||^2, RK4 N = 100")
+@builder(
+    "f8_aircraft",
+    "mintOC F-8 aircraft, v in {-xi, xi}, fixed T = 3.78086 s, min ||x(T)||^2, RK4 N = 100",
+    discretisation=Discretisation("rk4", 2),
+    plant=PlantSimulation("rk4", 10),
+)
 def f8_aircraft(
     n_intervals: int = 100,
-    integrator: str = "rk4",
-    substeps: int = 2,
-    plant_integrator: str = "rk4",
-    plant_substeps: int = 10,
     max_switches: int | None = 3,
     horizon_s: float = F8_TIME_OPTIMAL_S,
     xi_rad: float = F8_XI_RAD,
@@ -493,13 +480,9 @@ def f8_aircraft(
         x0=[0.4655, 0.0, 0.0],
         horizon_s=horizon_s,
         n_intervals=n_intervals,
-        t_final_s=horizon_s,
+        settings=ScenarioSettings(t_final_s=horizon_s),
         stage_cost=ca.SX(0.0),
         terminal_cost=ca.sumsqr(x),
-        integrator=integrator,
-        substeps=substeps,
-        plant_integrator=plant_integrator,
-        plant_substeps=plant_substeps,
         max_switches=max_switches,
         description="F-8 aircraft (mintOC), fixed T = 3.78086 s, min ||x(T)||^2",
         metadata={"reference": F8_REFERENCE},

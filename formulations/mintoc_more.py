@@ -27,6 +27,7 @@ from .mintoc import FULLER_X_START, FULLER_X_TARGET, LOTKA_VOLTERRA_REFERENCE, l
 from .mode_rules import ModeRules
 from .problem import ModeGroup, Problem
 from .registry import builder
+from .settings import Discretisation, PlantSimulation, ScenarioSettings
 
 VAN_DER_POL_C = (-1.0, 0.75, -2.0)
 """Damping coefficients c_i of the three modes (mintOC "Van der Pol Oscillator (binary variant)")."""
@@ -34,13 +35,14 @@ VAN_DER_POL_REFERENCE = {"relaxed": 1.30167235, "cia": 1.30273681}
 """mintOC "Van der Pol Oscillator (binary variant)": relaxed and CIA values with n_t = 6000, n_u = 60."""
 
 
-@builder("van_der_pol_binary", "mintOC Van der Pol oscillator, damping -1, 0.75 or -2 (SOS1 of 3), RK4 N = 60")
+@builder(
+    "van_der_pol_binary",
+    "mintOC Van der Pol oscillator, damping -1, 0.75 or -2 (SOS1 of 3), RK4 N = 60",
+    discretisation=Discretisation("rk4", 4),
+    plant=PlantSimulation("rk4", 10),
+)
 def van_der_pol_binary(
     n_intervals: int = 60,
-    integrator: str = "rk4",
-    substeps: int = 4,
-    plant_integrator: str = "rk4",
-    plant_substeps: int = 10,
     max_switches: int | None = None,
     horizon_s: float = 20.0,
 ) -> Problem:
@@ -87,12 +89,8 @@ def van_der_pol_binary(
         x0=[1.0, 0.0],
         horizon_s=horizon_s,
         n_intervals=n_intervals,
-        t_final_s=horizon_s,
+        settings=ScenarioSettings(t_final_s=horizon_s),
         stage_cost=x[0] ** 2 + x[1] ** 2,
-        integrator=integrator,
-        substeps=substeps,
-        plant_integrator=plant_integrator,
-        plant_substeps=plant_substeps,
         max_switches=max_switches,
         description="Van der Pol oscillator with three damping modes (mintOC binary variant)",
         metadata={"reference": VAN_DER_POL_REFERENCE},
@@ -106,13 +104,14 @@ FULLER_MULTIMODE_REFERENCE = {"relaxed": 1.08947605e-05, "cia": 4.22127329e-04}
 """mintOC "Fuller's initial value multimode problem": relaxed and CIA values with n_t = 6000, n_u = 60."""
 
 
-@builder("fuller_multimode", "mintOC Fuller's initial value multimode problem: 4 acceleration modes, RK4 N = 60")
+@builder(
+    "fuller_multimode",
+    "mintOC Fuller's initial value multimode problem: 4 acceleration modes, RK4 N = 60",
+    discretisation=Discretisation("rk4", 1),
+    plant=PlantSimulation("rk4", 4),
+)
 def fuller_multimode(
     n_intervals: int = 60,
-    integrator: str = "rk4",
-    substeps: int = 1,
-    plant_integrator: str = "rk4",
-    plant_substeps: int = 4,
     max_switches: int | None = None,
 ) -> Problem:
     """Fuller's initial value multimode problem (mintOC, C. Zeile 2018):
@@ -145,13 +144,9 @@ def fuller_multimode(
         x0=list(FULLER_X_START),
         horizon_s=1.0,
         n_intervals=n_intervals,
-        t_final_s=1.0,
+        settings=ScenarioSettings(t_final_s=1.0),
         stage_cost=x[0] ** 2,
         terminal_cost=ca.sumsqr(x - ca.DM(FULLER_X_TARGET)),
-        integrator=integrator,
-        substeps=substeps,
-        plant_integrator=plant_integrator,
-        plant_substeps=plant_substeps,
         max_switches=max_switches,
         description="Fuller's initial value problem with four acceleration modes (mintOC)",
         metadata={"reference": FULLER_MULTIMODE_REFERENCE},
@@ -201,13 +196,14 @@ QUADROTOR_TARGET = (6.0, 1.0)
 """Horizontal and vertical position the terminal cost pulls towards (m)."""
 
 
-@builder("quadrotor", "mintOC quadrotor in 2-D: thrust or roll torque (SOS1 of 3) times a continuous u, RK4 N = 60")
+@builder(
+    "quadrotor",
+    "mintOC quadrotor in 2-D: thrust or roll torque (SOS1 of 3) times a continuous u, RK4 N = 60",
+    discretisation=Discretisation("rk4", 2),
+    plant=PlantSimulation("rk4", 10),
+)
 def quadrotor(
     n_intervals: int = 60,
-    integrator: str = "rk4",
-    substeps: int = 2,
-    plant_integrator: str = "rk4",
-    plant_substeps: int = 10,
     max_switches: int | None = None,
     horizon_s: float = 7.5,
 ) -> Problem:
@@ -255,13 +251,9 @@ def quadrotor(
         u_init=0.0,
         horizon_s=horizon_s,
         n_intervals=n_intervals,
-        t_final_s=horizon_s,
+        settings=ScenarioSettings(t_final_s=horizon_s),
         stage_cost=5 * u**2,
         terminal_cost=5 * (x[0] - target_x1) ** 2 + 5 * (x[2] - target_x3) ** 2 + ca.sin(x[4] / 2) ** 2,
-        integrator=integrator,
-        substeps=substeps,
-        plant_integrator=plant_integrator,
-        plant_substeps=plant_substeps,
         max_switches=max_switches,
         description="planar quadrotor: thrust or roll torque times a continuous rotor command (mintOC)",
         metadata={"reference": {"published": "none (Vasudevan et al.'s embedding solution, no value on the page)"}},

@@ -18,6 +18,7 @@ import casadi as ca
 
 from .problem import ModeGroup, Problem
 from .registry import builder
+from .settings import Discretisation, PlantSimulation, ScenarioSettings
 
 TANK_MIN_LEVEL = 1e-2
 """Lower bound of every tank level (keeps sqrt differentiable in the NLP); it never binds, see the builders."""
@@ -32,13 +33,14 @@ THREE_TANK_REFERENCE = {"relaxed": 8.775979, "cia": 8.789487}
 RK4 step per control interval (its CasADi code), CIA by pycombina."""
 
 
-@builder("three_tank_multimode", "mintOC three tanks in series, 2 pumps or a bypass (SOS1 of 3), RK4 N = 100")
+@builder(
+    "three_tank_multimode",
+    "mintOC three tanks in series, 2 pumps or a bypass (SOS1 of 3), RK4 N = 100",
+    discretisation=Discretisation("rk4", 1),
+    plant=PlantSimulation("rk4", 4),
+)
 def three_tank_multimode(
     n_intervals: int = 100,
-    integrator: str = "rk4",
-    substeps: int = 1,
-    plant_integrator: str = "rk4",
-    plant_substeps: int = 4,
     max_switches: int | None = None,
     horizon_s: float = 12.0,
 ) -> Problem:
@@ -98,12 +100,8 @@ def three_tank_multimode(
         x_lb=TANK_MIN_LEVEL,
         horizon_s=horizon_s,
         n_intervals=n_intervals,
-        t_final_s=horizon_s,
+        settings=ScenarioSettings(t_final_s=horizon_s),
         stage_cost=k1 * (x[1] - k2) ** 2 + k3 * (x[2] - k4) ** 2,
-        integrator=integrator,
-        substeps=substeps,
-        plant_integrator=plant_integrator,
-        plant_substeps=plant_substeps,
         max_switches=max_switches,
         description="three tanks in series (mintOC), two pumps or a bypass",
         metadata={"reference": THREE_TANK_REFERENCE},
@@ -119,13 +117,14 @@ They are NOT values of the page's equations (see :func:`double_tank_multimode`):
 not to compare against."""
 
 
-@builder("double_tank_multimode", "mintOC double tank with inflow 1, 0.5 or 2 (SOS1 of 3), RK4 N = 100")
+@builder(
+    "double_tank_multimode",
+    "mintOC double tank with inflow 1, 0.5 or 2 (SOS1 of 3), RK4 N = 100",
+    discretisation=Discretisation("rk4", 1),
+    plant=PlantSimulation("rk4", 4),
+)
 def double_tank_multimode(
     n_intervals: int = 100,
-    integrator: str = "rk4",
-    substeps: int = 1,
-    plant_integrator: str = "rk4",
-    plant_substeps: int = 4,
     max_switches: int | None = None,
     horizon_s: float = 10.0,
     k1: float = 2.0,
@@ -177,12 +176,8 @@ def double_tank_multimode(
         x_lb=TANK_MIN_LEVEL,
         horizon_s=horizon_s,
         n_intervals=n_intervals,
-        t_final_s=horizon_s,
+        settings=ScenarioSettings(t_final_s=horizon_s),
         stage_cost=k1 * (x[1] - k2) ** 2,
-        integrator=integrator,
-        substeps=substeps,
-        plant_integrator=plant_integrator,
-        plant_substeps=plant_substeps,
         max_switches=max_switches,
         description="double tank (mintOC) with three inflow rates",
         metadata={"reference": DOUBLE_TANK_MULTIMODE_REFERENCE},

@@ -16,7 +16,10 @@ registering anything; a module in the working folder is found too.
 
 A builder may describe itself with the :func:`builder` decorator (its problem family, a one-line
 summary, the instances of a template that ``list`` shows); without it the family is the
-scenario's name and the summary the first line of its docstring.
+scenario's name and the summary the first line of its docstring. With ``discretisation=`` and
+``plant=`` the decorator gives the builder the common options ``integrator``, ``substeps``,
+``plant_integrator`` and ``plant_substeps`` (those values their defaults) and puts them into the
+returned problem's :class:`~formulations.settings.ScenarioSettings`: the builder writes only its OCP.
 
 Broken plugins never take the others down: an entry point that fails to import or is not
 callable, or a builder that raises something other than a ProblemError (or returns something
@@ -28,6 +31,7 @@ names or options are the user's: they stop a run before it starts.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import importlib
 import inspect
 import os
@@ -43,6 +47,7 @@ from typing import Any
 from .errors import MiocpBenchError
 from .limits import check_builder_options
 from .problem import Problem, ProblemError
+from .settings import Discretisation, PlantSimulation
 from .spec import SpecError, convert, is_module_path, option_text, parse_spec, spec_label
 
 GROUP = "miocp_bench.problems"
@@ -57,13 +62,22 @@ class ProblemPluginError(ProblemError):
 
 
 def builder(
-    problem: str | None = None, summary: str | None = None, instances: Iterable[Any] = ()
+    problem: str | None = None,
+    summary: str | None = None,
+    instances: Iterable[Any] = (),
+    discretisation: Discretisation | None = None,
+    plant: PlantSimulation | None = None,
 ) -> Callable[[Callable[..., Problem]], Callable[..., Problem]]:
     """Describe a scenario builder: its problem family (``problems = [...]`` in suites selects
     every scenario of a family), a one-line summary (``list``), and for a template entry point
-    (one placeholder) the values that ``list`` and ``problems = [...]`` expand it to."""
+    (one placeholder) the values that ``list`` and ``problems = [...]`` expand it to.
+
+    ``discretisation`` and ``plant`` (either or both) give the builder the options of
+    :data:`DISCRETISATION_OPTIONS`, with their values as defaults (:func:`discretisation_options`)."""
 
     def mark(fn: Callable[..., Problem]) -> Callable[..., Problem]:
+        if discretisation is not None or plant is not None:
+            fn = discretisation_options(fn, discretisation or Discretisation(), plant or PlantSimulation())
         marked: Any = fn  # a function takes attributes; Callable declares none (mypy has no function attributes)
         marked.problem_family = problem
         marked.summary = summary
@@ -71,6 +85,51 @@ def builder(
         return fn
 
     return mark
+
+
+DISCRETISATION_OPTIONS = ("integrator", "substeps", "plant_integrator", "plant_substeps")
+"""The options of the NLP's and the plant's integration that :func:`discretisation_options` adds."""
+
+
+def discretisation_options(
+    fn: Callable[..., Problem], discretisation: Discretisation, plant: PlantSimulation
+) -> Callable[..., Problem]:
+    """``fn`` with the options ``integrator``, ``substeps`` (the NLP's, default ``discretisation``),
+    ``plant_integrator`` and ``plant_substeps`` (default ``plant``) after ``n_intervals`` (or last), set
+    into the settings of the problem it returns; its own settings keep their run length."""
+    signature = inspect.signature(fn)
+    clash = [name for name in DISCRETISATION_OPTIONS if name in signature.parameters]
+    if clash:
+        raise TypeError(f"{fn.__qualname__} takes {clash[0]!r} itself: the discretisation options are added")
+    params = list(signature.parameters.values())
+    at = len([p for p in params if p.kind is not inspect.Parameter.VAR_KEYWORD])  # last, before **kwargs
+    if "n_intervals" in signature.parameters:
+        at = list(signature.parameters).index("n_intervals") + 1
+    after = params[at].kind if at < len(params) else None
+    kind = after if after is inspect.Parameter.POSITIONAL_OR_KEYWORD else inspect.Parameter.KEYWORD_ONLY
+    defaults = (discretisation.integrator, discretisation.substeps, plant.integrator, plant.substeps)
+    added = [
+        inspect.Parameter(n, kind, default=d, annotation=type(d)) for n, d in zip(DISCRETISATION_OPTIONS, defaults)
+    ]
+    full = signature.replace(parameters=[*params[:at], *added, *params[at:]])
+
+    @functools.wraps(fn)
+    def build(*args: Any, **kwargs: Any) -> Problem:
+        arguments = full.bind(*args, **kwargs).arguments
+        integrator, substeps, plant_integrator, plant_substeps = (
+            arguments.pop(n, d) for n, d in zip(DISCRETISATION_OPTIONS, defaults)
+        )
+        nlp = Discretisation(integrator, substeps)  # checked before anything is built
+        simulated = PlantSimulation(plant_integrator, plant_substeps)
+        inner = inspect.BoundArguments(signature, arguments)
+        problem = fn(*inner.args, **inner.kwargs)
+        if not isinstance(problem, Problem):
+            return problem  # the registry names the plugin that returned something else
+        return problem.with_settings(dataclasses.replace(problem.settings, discretisation=nlp, plant=simulated))
+
+    marked: Any = build
+    marked.__signature__ = full
+    return build
 
 
 def keyword_options(

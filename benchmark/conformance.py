@@ -63,7 +63,7 @@ import numpy as np
 import formulations
 from formulations import ModeGroup, PathConstraint, Problem
 from formulations.errors import MiocpBenchError
-from formulations.integrators import step_function
+from formulations.integrators import plant_step_function
 from solvers import registry
 from solvers.base import STATUSES, Availability, Capabilities, Compiled, Solution, Solver, SolverError
 
@@ -189,7 +189,7 @@ def _solve(compiled: Compiled, x0: np.ndarray, t0_s: float, p: np.ndarray, where
 
 def _next_state(problem: Problem, sol: Solution, p: np.ndarray) -> np.ndarray:
     """The plant's state one interval after x0 with the first interval of ``sol`` applied."""
-    plant = step_function(problem, problem.plant_integrator, problem.plant_substeps)
+    plant = plant_step_function(problem)
     return np.asarray(plant(problem.x0, sol.w[0], sol.u[0], p, 0.0, problem.dt_s)[0], float).reshape(-1)
 
 

@@ -199,7 +199,7 @@ def check_closed_loop(spec: str) -> None:
         compiled = solvers.create(name, **options).compile(problem)
     except solvers.SolverError as exc:
         skip(f"{name} declines {spec}: {exc}")
-    steps = max(1, min(CLOSED_LOOP_STEPS, int(round((problem.t_final_s or problem.horizon_s) / problem.dt_s))))
+    steps = max(1, min(CLOSED_LOOP_STEPS, int(round(problem.settings.run_length_s(problem.horizon_s) / problem.dt_s))))
     try:
         traj = closed_loop(problem, compiled, t_final_s=steps * problem.dt_s)
     except Exception as exc:  # noqa: BLE001 - the breach is the message

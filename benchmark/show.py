@@ -159,12 +159,12 @@ def _structure(problem: Problem) -> list[str]:
 
 
 def _grid(problem: Problem) -> list[str]:
-    t_final = problem.t_final_s or problem.horizon_s
+    settings = problem.settings
+    t_final = settings.run_length_s(problem.horizon_s)
     return [
         f"horizon: T = {problem.horizon_s:g} s on N = {problem.n_intervals} intervals (dt = {problem.dt_s:g} s); "
         f"a closed-loop run lasts {t_final:g} s ({int(round(t_final / problem.dt_s))} samples)",
-        f"integrators: the NLP's {problem.integrator} x {problem.substeps} per interval, "
-        f"the plant's {problem.plant_integrator} x {problem.plant_substeps}",
+        f"integrators: the NLP's {settings.discretisation} per interval, the plant's {settings.plant}",
     ]
 
 

@@ -20,7 +20,7 @@ import numpy as np
 import pandas as pd
 
 from formulations.errors import MiocpBenchError
-from formulations.integrators import NumericCall, step_function
+from formulations.integrators import NumericCall, plant_step_function
 from formulations.problem import Problem, ProblemError
 from solvers.base import STATUSES, Compiled, Solution
 
@@ -341,11 +341,11 @@ def closed_loop(
     t_final_s seconds (default the problem's)."""
     if problem.free_end_time is not None:
         raise ProblemError("free_end_time: a free-end-time problem runs open loop only (its horizon is the answer)")
-    t_final_s = t_final_s if t_final_s is not None else (problem.t_final_s or problem.horizon_s)
+    t_final_s = t_final_s if t_final_s is not None else problem.settings.run_length_s(problem.horizon_s)
     if not (np.isfinite(t_final_s) and t_final_s >= problem.dt_s):
         raise ProblemError(f"t_final_s: must be at least one sample ({problem.dt_s} s), got {t_final_s!r}")
     n_steps = int(round(t_final_s / problem.dt_s))
-    plant = NumericCall(step_function(problem, problem.plant_integrator, problem.plant_substeps))
+    plant = NumericCall(plant_step_function(problem))
     measure, truth = _environment(problem)
     memory: dict = {}
     compiled.reset()
@@ -390,7 +390,7 @@ def open_loop(
     The OCP is evaluated as posed: the parameters measured at t0_s hold over the horizon, for
     the plant and for the metrics, so that ``cost`` and the solver's ``relaxed_cost`` compare.
     """
-    plant = NumericCall(step_function(problem, problem.plant_integrator, problem.plant_substeps))
+    plant = NumericCall(plant_step_function(problem))
     measure, _ = _environment(problem)
     compiled.reset()
     rec = _Recorder(problem)

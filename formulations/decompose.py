@@ -17,7 +17,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Any, cast
+from typing import Any
 
 import casadi as ca
 import numpy as np
@@ -210,7 +210,6 @@ def _check_mode_costs(problem: Problem, own: _Owners) -> None:
     mode_owner = np.empty(problem.nw, dtype=int)
     for a, agent in enumerate(problem.agents):
         mode_owner[problem.group_slices[agent.mode_group]] = a
-    assert problem.mode_costs is not None  # Problem.__post_init__ sets it
     for j, cost in enumerate(problem.mode_costs):
         owners = own.of(cost)
         if owners - {int(mode_owner[j])}:
@@ -229,7 +228,6 @@ def _split_problem(problem: Problem, own: _Owners) -> _Split:
 def _sub_symbols(problem: Problem, agent: Agent, index: _AgentIndex) -> dict[str, Any]:
     """The sub-problem's symbols, dynamics rows and names: the problem's own entries, not copies."""
     states = index.states.tolist()
-    assert problem.drift is not None  # Problem.__post_init__ sets it
     return {
         "x": ca.vertcat(*[problem.x[i] for i in index.states]),
         "w": problem.w[problem.group_slices[agent.mode_group]],
@@ -247,27 +245,22 @@ def _sub_symbols(problem: Problem, agent: Agent, index: _AgentIndex) -> dict[str
 
 def _sub_numbers(problem: Problem, index: _AgentIndex) -> dict[str, Any]:
     """The sub-problem's initial state, bounds, initial controls and default parameters (the agent's entries)."""
-    # Problem.__post_init__ made the initial state, bounds and defaults float arrays
-    x0, x_lb, x_ub = cast(np.ndarray, problem.x0), cast(np.ndarray, problem.x_lb), cast(np.ndarray, problem.x_ub)
-    u_lb, u_ub = cast(np.ndarray, problem.u_lb), cast(np.ndarray, problem.u_ub)
-    u_init, p_default = cast(np.ndarray, problem.u_init), cast(np.ndarray, problem.p_default)
-    states, controls = index.states, index.controls
+    pr, states, controls = problem, index.states, index.controls
     return {
-        "x0": x0[states],
-        "x_lb": x_lb[states],
-        "x_ub": x_ub[states],
-        "u_lb": u_lb[controls],
-        "u_ub": u_ub[controls],
-        "u_init": u_init[controls],
-        "p_default": p_default[index.parameters],
+        "x0": pr.x0[states],
+        "x_lb": pr.x_lb[states],
+        "x_ub": pr.x_ub[states],
+        "u_lb": pr.u_lb[controls],
+        "u_ub": pr.u_ub[controls],
+        "u_init": pr.u_init[controls],
+        "p_default": pr.p_default[index.parameters],
     }
 
 
 def _sub_problem(problem: Problem, a: int, agent: Agent, shared: Sequence[int], split: _Split) -> SubProblem:
     """Agent a's sub-problem: its variables, rows and cost terms, on the problem's grid and integrators."""
     index = _AgentIndex.of(problem, agent, shared)
-    assert problem.mode_costs is not None  # Problem.__post_init__ sets it
-    max_switches = cast("tuple[int, ...] | None", problem.max_switches)  # a tuple after __post_init__
+    max_switches = problem.max_switches
     own_agent = Agent(
         agent.name,
         tuple(range(len(index.states))),
@@ -288,11 +281,7 @@ def _sub_problem(problem: Problem, a: int, agent: Agent, shared: Sequence[int], 
         path_constraints=split.path_constraints[a],
         terminal_constraints=split.terminal_constraints[a],
         agents=[own_agent],
-        integrator=problem.integrator,
-        substeps=problem.substeps,
-        plant_integrator=problem.plant_integrator,
-        plant_substeps=problem.plant_substeps,
-        t_final_s=problem.t_final_s,
+        settings=problem.settings,
         max_switches=None if max_switches is None else max_switches[agent.mode_group],
         description=f"{agent.name} of {problem.scenario}",
         metadata={"parent": problem.scenario},

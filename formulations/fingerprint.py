@@ -154,14 +154,19 @@ def _definition(problem: Problem, structure: list, numbers: _Numbers) -> None:
             ("agent", a.name, tuple(a.states), a.mode_group, tuple(a.parameters), tuple(a.controls))
             for a in problem.agents
         ],
-        ("grid", problem.n_intervals, problem.integrator, int(problem.substeps)),
-        ("plant", problem.plant_integrator, int(problem.plant_substeps)),
+        (
+            "grid",
+            problem.n_intervals,
+            problem.settings.discretisation.integrator,
+            problem.settings.discretisation.substeps,
+        ),
+        ("plant", problem.settings.plant.integrator, problem.settings.plant.substeps),
     ]
     _constraints("path", problem.path_constraints, structure, numbers)
     _constraints("terminal", problem.terminal_constraints, structure, numbers)
     for name in ("x0", "x_lb", "x_ub", "u_lb", "u_ub", "u_init", "p_default", "horizon_s"):
         numbers.add(name, getattr(problem, name))
-    _optional("t_final_s", problem.t_final_s, structure, numbers)
+    _optional("t_final_s", problem.settings.t_final_s, structure, numbers)
     _optional("free_end_time", problem.free_end_time, structure, numbers)
     _optional("max_switches", problem.max_switches, structure, numbers)
     structure.append("mode_rules")

@@ -14,7 +14,8 @@ from typing import Any, cast
 
 import casadi as ca
 
-from .problem import INTEGRATORS, Problem, ProblemError
+from .problem import Problem, ProblemError
+from .settings import INTEGRATORS
 
 
 def step_function(problem: Problem, method: str = "euler", substeps: int = 1) -> ca.Function:
@@ -53,6 +54,11 @@ def step_function(problem: Problem, method: str = "euler", substeps: int = 1) ->
     return ca.Function(
         f"phi_{method}{substeps}", [x, w, u, p, t, h], [xk, q], ["x", "w", "u", "p", "t", "h"], ["xf", "qf"]
     )
+
+
+def plant_step_function(problem: Problem) -> ca.Function:
+    """The closed loop's plant step: :func:`step_function` with the problem's plant simulation settings."""
+    return step_function(problem, problem.settings.plant.integrator, problem.settings.plant.substeps)
 
 
 class NumericCall:

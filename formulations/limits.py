@@ -70,7 +70,7 @@ def nlp_nodes_estimate(
 def check_nlp_memory(problem, substeps: int | None = None, available_bytes: int | None = None) -> None:
     """A ProblemError if the NLP of ``problem`` (with ``substeps`` per interval, default the problem's)
     would not fit in the available memory, by :func:`nlp_nodes_estimate` x :data:`BYTES_PER_NODE`."""
-    substeps = int(substeps or problem.substeps)
+    substeps = int(substeps or problem.settings.discretisation.substeps)
     check_count("substeps", substeps, MAX_SUBSTEPS, "MAX_SUBSTEPS")
     check_count("n_intervals * substeps", problem.n_intervals * substeps, MAX_INTEGRATOR_STEPS, "MAX_INTEGRATOR_STEPS")
     available = available_memory_bytes() if available_bytes is None else available_bytes

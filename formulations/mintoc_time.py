@@ -16,6 +16,7 @@ from .mintoc import F8_REFERENCE, F8_TIME_OPTIMAL_S, F8_XI_RAD, f8_rhs
 from .parts import ModeGroup, PathConstraint
 from .problem import Problem
 from .registry import builder
+from .settings import Discretisation, PlantSimulation, ScenarioSettings
 
 __all__ = ["DOUBLE_INTEGRATOR_MIN_TIME_S", "double_integrator_min_time", "f8_aircraft_min_time"]
 
@@ -65,9 +66,7 @@ def double_integrator_min_time(
         terminal_cost=t,
         terminal_constraints=_at_rest(x, "rest"),
         free_end_time=(min_time_s, max_time_s),
-        integrator="rk4",
-        plant_integrator="rk4",
-        plant_substeps=1,
+        settings=ScenarioSettings(Discretisation("rk4"), PlantSimulation("rk4", 1)),
         description="time-optimal double integrator (rocket car)",
         metadata={"reference": {"time_optimal_s": DOUBLE_INTEGRATOR_MIN_TIME_S}},
     )
@@ -111,10 +110,7 @@ def f8_aircraft_min_time(
         terminal_cost=t,
         terminal_constraints=_at_rest(x, "origin"),
         free_end_time=(min_time_s, max_time_s),
-        integrator="rk4",
-        substeps=substeps,
-        plant_integrator="rk4",
-        plant_substeps=plant_substeps,
+        settings=ScenarioSettings(Discretisation("rk4", substeps), PlantSimulation("rk4", plant_substeps)),
         max_switches=max_switches,
         description="F-8 aircraft, time-optimal (mintOC)",
         metadata={"reference": F8_REFERENCE},

@@ -33,6 +33,7 @@ from .nsb_paper import MODE_NAMES as PAPER_MODE_NAMES
 from .nsb_paper import PARAMS_PER_ROBOT, Obstacle, logic_rule
 from .nsb_supervisor import FiniteStateSupervisor, Threat, threat_function
 from .problem import Agent, ModeGroup, PathConstraint, Problem, ProblemError, RuleSupervisor
+from .settings import Discretisation, PlantSimulation, ScenarioSettings
 
 # ----------------------------------------------------------------------------- crossing: generator
 
@@ -531,7 +532,6 @@ def build_crossing_from_params(prm: CrossingParams, scenario: str = "custom") ->
         p_default=world.measure(0.0, x0, {}),
         horizon_s=prm.horizon_s,
         n_intervals=prm.n_intervals,
-        t_final_s=prm.t_final_s,
         stage_cost=cost,
         terminal_cost=dt_s * cost,
         mode_costs=[c for r in robots for c in preference_costs(r.names, preference, prm.preference_weight)],
@@ -540,9 +540,7 @@ def build_crossing_from_params(prm: CrossingParams, scenario: str = "custom") ->
         agents=[Agent(f"robot{i + 1}", (2 * i, 2 * i + 1), i, world.robot_parameters(i)) for i in range(n)],
         rule=rule,
         environment=world,
-        integrator=prm.integrator,
-        plant_integrator="euler",
-        plant_substeps=1,
+        settings=ScenarioSettings(Discretisation(prm.integrator), PlantSimulation("euler", 1), prm.t_final_s),
         max_switches=prm.max_switches,
         description=f"{n} robots crossing a field, h = {3 if prm.robot_task else 2} tasks "
         f"(M = {6 if prm.robot_task else 2} modes per robot), seed {prm.seed}",

@@ -27,6 +27,7 @@ from .nsb_field import (
 from .nsb_paper import Obstacle
 from .nsb_supervisor import FiniteStateSupervisor, Threat, threat_function
 from .problem import Agent, ModeGroup, PathConstraint, Problem, ProblemError
+from .settings import Discretisation, PlantSimulation, ScenarioSettings
 
 # ----------------------------------------------------------------------------- formation
 
@@ -271,14 +272,11 @@ def build_formation(params: FormationParams | None = None, scenario: str = "nsb_
         p_default=world.measure(0.0, x0, {}),
         horizon_s=prm.horizon_s,
         n_intervals=prm.n_intervals,
-        t_final_s=prm.t_final_s,
         **_formation_terms(prm, names, sensing, errors),
         agents=[Agent(f"robot{i + 1}", (2 * i, 2 * i + 1), 0, world.robot_parameters(i)) for i in range(n)],
         rule=rule,
         environment=world,
-        integrator=prm.integrator,
-        plant_integrator="euler",
-        plant_substeps=1,
+        settings=ScenarioSettings(Discretisation(prm.integrator), PlantSimulation("euler", 1), prm.t_final_s),
         max_switches=prm.max_switches,
         description=f"{n} robots in a rigid formation, h = 3 team tasks (obstacle, formation, centroid), M = 6 modes",
         metadata=_formation_metadata(prm, offsets, start, rule),

@@ -47,6 +47,7 @@ from .integrators import NumericCall
 from .nsb import composite_tasks, distance, motion_task, obstacle_task
 from .problem import Agent, ModeGroup, PathConstraint, Problem, ProblemError
 from .registry import builder, keyword_options
+from .settings import Discretisation, PlantSimulation, ScenarioSettings
 
 PARAMS_PER_ROBOT = (
     "obstacle_x_m",
@@ -224,7 +225,6 @@ def logic_rule(problem: Problem, x: np.ndarray, p: np.ndarray, t_s: float) -> np
     Read off the problem's own soft safe-distance constraint g_i = seen_i (||p_i - p_O|| - d):
     g_i < 0 exactly when a sensed obstacle is nearer than d.
     """
-    assert problem.u_init is not None  # an array once the Problem is built
     call = _SOFT_CALLS.get(problem)
     if call is None:
         call = _SOFT_CALLS[problem] = NumericCall(problem.soft_constraint_function)
@@ -391,14 +391,11 @@ def build_from_params(params: NsbParams, name: str = "nsb", scenario: str = "cus
         p_default=world.measure(0.0, x0, {}),
         horizon_s=params.horizon_s,
         n_intervals=params.n_intervals,
-        t_final_s=params.t_final_s,
         **_paper_terms(params, robots),
         agents=[r.agent for r in robots],
         rule=logic_rule,
         environment=world,
-        integrator=params.integrator,
-        plant_integrator="euler",
-        plant_substeps=1,
+        settings=ScenarioSettings(Discretisation(params.integrator), PlantSimulation("euler", 1), params.t_final_s),
         description=__doc__.split("\n")[0],
         metadata={
             "params": params,

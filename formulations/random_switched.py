@@ -46,6 +46,7 @@ from .errors import ProblemError
 from .limits import MAX_INTERVALS
 from .problem import ModeGroup, PathConstraint, Problem
 from .registry import builder
+from .settings import Discretisation, ScenarioSettings
 
 __all__ = ["RandomSwitched", "draw", "draw_structure", "random_switched"]
 
@@ -238,10 +239,9 @@ def random_switched(
         u_ub=1.0,
         horizon_s=horizon_s,
         n_intervals=n_int,
-        t_final_s=horizon_s if t_final_s is None else t_final_s,
         stage_cost=_cost(numbers, x, u, t),
         path_constraints=constraints,
-        integrator=integrator,
+        settings=ScenarioSettings(Discretisation(integrator), t_final_s=horizon_s if t_final_s is None else t_final_s),
         description=f"random switched, {n} states, {m} modes{', a control' if controls else ''} (seed {seed})",
         metadata={"seed": seed, "numbers": numbers, "safe_mode": "safe"},
     )

@@ -44,7 +44,6 @@ class _NotReplayable(Exception):
 def expressions(problem: Problem) -> list[ca.SX]:
     """Every expression of a problem that its NLP code is built from, in a fixed order: mode
     dynamics, drift, stage and terminal cost, mode costs, path and terminal constraints."""
-    assert problem.mode_costs is not None and problem.drift is not None  # Problem.__post_init__ sets them
     return [
         *[ca.SX(f) for f in problem.mode_dynamics],
         ca.SX(problem.drift),
@@ -74,8 +73,8 @@ def _numbers_key(problem: Problem) -> str:
         (
             problem.n_intervals,
             problem.horizon_s,
-            problem.integrator,
-            problem.substeps,
+            problem.settings.discretisation.integrator,
+            problem.settings.discretisation.substeps,
             problem.free_end_time,
             problem.max_switches,
             problem.mode_rules is not None,

@@ -29,6 +29,7 @@ import numpy as np
 from .errors import ProblemError
 from .problem import ModeGroup, Problem
 from .registry import builder
+from .settings import Discretisation, PlantSimulation, ScenarioSettings
 
 __all__ = ["SwitchedLq", "draw", "switched_lq"]
 
@@ -89,13 +90,9 @@ def switched_lq(
         x0=numbers.x0,
         horizon_s=horizon_s,
         n_intervals=n_intervals,
-        t_final_s=horizon_s,
         stage_cost=ca.dot(x, x),
         terminal_cost=ca.dot(x, x),
-        integrator=integrator,
-        substeps=1,
-        plant_integrator=integrator,
-        plant_substeps=1,
+        settings=ScenarioSettings(Discretisation(integrator, 1), PlantSimulation(integrator, 1), horizon_s),
         description=f"switched linear-quadratic, {n_states} states, {n_modes} modes (seed {seed})",
         metadata={"a": numbers.a, "b": numbers.b, "seed": seed},
     )

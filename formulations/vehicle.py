@@ -37,6 +37,7 @@ import numpy as np
 from .errors import ProblemError
 from .problem import ModeGroup, PathConstraint, Problem
 from .registry import builder
+from .settings import Discretisation, ScenarioSettings
 
 __all__ = ["GEAR1_MAX_MPS", "GEAR_RATIOS", "vehicle_gears"]
 
@@ -166,9 +167,7 @@ def vehicle_gears(
         path_constraints=[PathConstraint("gear1_speed", GEAR1_MAX_MPS - v, mode="gear1")],
         horizon_s=horizon_s,
         n_intervals=n_intervals,
-        t_final_s=t_final_s,
-        integrator=integrator,
-        substeps=substeps,
+        settings=ScenarioSettings(Discretisation(integrator, substeps), t_final_s=t_final_s),
         description=f"car with three gears{' and a throttle' if throttle else ''}, target {target:.1f} m/s",
         metadata={"seed": seed, "target_mps": target, "v0_mps": v0, "safe_mode": "gear2"},
     )

@@ -143,9 +143,10 @@ def relaxed_row(first_row: dict) -> dict:
 
 
 def discretisation(problem: Problem) -> str:
+    settings = problem.settings
     return (
-        f"N = {problem.n_intervals} intervals on [0, {problem.horizon_s:g}] s, NLP {problem.integrator} "
-        f"x {problem.substeps} per interval, plant {problem.plant_integrator} x {problem.plant_substeps}"
+        f"N = {problem.n_intervals} intervals on [0, {problem.horizon_s:g}] s, NLP {settings.discretisation} "
+        f"per interval, plant {settings.plant}"
     )
 
 

@@ -129,7 +129,9 @@ def instructions_estimate(problem: Problem, integrator: str | None = None, subst
     times N. Built in a fraction of a second; on the library the real count is 1.3 to 4 times it
     (the path rows and the solver plugin's own functions are not in it)."""
     pr = problem
-    phi = step_function(pr, integrator or pr.integrator, substeps or pr.substeps)
+    phi = step_function(
+        pr, integrator or pr.settings.discretisation.integrator, substeps or pr.settings.discretisation.substeps
+    )
     x, w, u = ca.SX.sym("x", pr.nx), ca.SX.sym("w", pr.nw), ca.SX.sym("u", pr.nu)
     p, t, lam = ca.SX.sym("p", pr.np_), ca.SX.sym("t"), ca.SX.sym("lam", pr.nx)
     z = ca.vertcat(x, w, u)

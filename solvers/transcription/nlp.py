@@ -195,7 +195,9 @@ class RelaxedNlp:
         pr = problem
         self.n_soft = int(pr.soft_constraint_function.size1_out(0))
         check_nlp_memory(pr, substeps)  # a ProblemError before a graph too big for this machine is built
-        self._phi = step_function(pr, integrator or pr.integrator, substeps or pr.substeps)
+        self._phi = step_function(
+            pr, integrator or pr.settings.discretisation.integrator, substeps or pr.settings.discretisation.substeps
+        )
         x_hat0 = ca.SX.sym("x_hat0", pr.nx)
         p = ca.SX.sym("p", pr.np_)
         t0 = ca.SX.sym("t0")

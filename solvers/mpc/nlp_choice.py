@@ -208,7 +208,7 @@ def run_trial(part: WarmStartedNlp, settings: NlpSettings) -> Trial:
     converge, or any non-finite iterate, is a failure (:attr:`Trial.failed`); a converged one in
     many iterations is only slow (:attr:`Trial.slow`), and its warm-started solves are measured."""
     pr = part.nlp.problem
-    trial = Trial(settings.solver, samples=max(1, int(round(pr.settings.run_length_s(pr.horizon_s) / pr.dt_s))))
+    trial = Trial(settings.solver, samples=max(1, int(round((pr.t_final_s or pr.horizon_s) / pr.dt_s))))
     part.use_settings(settings)
     x, p = pr.x0.copy(), pr.p_default
     cold, ms = _timed(lambda: part.solve_sample(x, 0.0, p))

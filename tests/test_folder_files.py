@@ -23,19 +23,9 @@ from benchmark.folder_files import CorruptResults, check_file, open_file, remove
 from benchmark.inputs import InputError, read_text
 from benchmark.lock import FolderLock
 from reports.exports import JOURNAL, MANIFEST
+from tests_helpers import QUICK_RUN_ARGS as QUICK
 from tests_helpers import run_cli
 
-QUICK = [
-    "--scenario",
-    "egerstedt[n_intervals=10]",
-    "--solver",
-    "fixed",
-    "--mode",
-    "closed_loop",
-    "--no-report",
-    "--quiet",
-]
-"""Three short closed-loop runs (as tests/test_folder_safety.py)."""
 TIMEOUT_S = 60
 """A command that waits on a FIFO fails the test instead of hanging it."""
 

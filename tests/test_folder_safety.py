@@ -23,19 +23,8 @@ from benchmark.runner import Case
 from benchmark.storage import ResultsStore, check_folder, load_results, sweep_temporary_files
 from formulations import limits
 from formulations.problem import ProblemError
+from tests_helpers import QUICK_RUN_ARGS as QUICK
 from tests_helpers import run_cli
-
-QUICK = [
-    "--scenario",
-    "egerstedt[n_intervals=10]",
-    "--solver",
-    "fixed",
-    "--mode",
-    "closed_loop",
-    "--no-report",
-    "--quiet",
-]
-"""Three short closed-loop runs (fixed: one per mode), each in its own worker process."""
 
 
 def _cli_process(*args: str, cwd: Path | None = None) -> subprocess.Popen:

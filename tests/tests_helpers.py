@@ -71,6 +71,19 @@ def fixed_settings(**given):
     return NlpSettings(**{"nlp": "fatrop", "warm_start": "shift", "jit": "off", **given})
 
 
+QUICK_RUN_ARGS = [
+    "--scenario",
+    "egerstedt[n_intervals=10]",
+    "--solver",
+    "fixed",
+    "--mode",
+    "closed_loop",
+    "--no-report",
+    "--quiet",
+]
+"""`run` arguments of three short closed-loop runs (fixed: one per mode), each in its own worker process."""
+
+
 def run_cli(*args: str, cwd: str | os.PathLike | None = None, timeout: float = 600) -> subprocess.CompletedProcess:
     """Run the installed console script (the real entry point), capturing output."""
     exe = Path(sys.executable).with_name("miocp-bench")

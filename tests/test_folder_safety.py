@@ -208,6 +208,21 @@ def test_stored_names_that_are_no_file_names_are_refused():
 
 
 # ----------------------------------------------------------------------------- bounded input
+# The CLI's own peak memory. Linux counts, in a child's peak, the memory of the process that
+# forked it (the copy it replaced at exec), so the CLI is forked from a small launcher, not from
+# the test process, whose own peak would be reported instead.
+_PEAK_MEMORY = """
+import os, sys
+peak_file, command = sys.argv[1], sys.argv[2:]
+pid = os.fork()
+if pid == 0:
+    os.execv(command[0], command)
+_, status, usage = os.wait4(pid, 0)
+open(peak_file, "w").write(str(usage.ru_maxrss))
+sys.exit(os.waitstatus_to_exitcode(status))
+"""
+
+
 @pytest.mark.parametrize(
     "args, named",
     [
@@ -221,13 +236,17 @@ def test_stored_names_that_are_no_file_names_are_refused():
 )
 def test_huge_sizes_are_refused_at_once_with_flat_memory(tmp_path, args, named):
     start = time.monotonic()
-    proc = _cli_process(*args, *(["--out", str(tmp_path / "out")] if args[0] == "run" else []))
-    _, status, usage = os.wait4(proc.pid, 0)  # the CLI's own peak memory
-    proc.returncode = os.waitstatus_to_exitcode(status)
-    err = proc.stderr.read()
-    assert os.waitstatus_to_exitcode(status) == 2 and named in err and err.count("\n") == 1, err
+    peak_file = tmp_path / "peak_kib"
+    cli_args = [*args, *(["--out", str(tmp_path / "out")] if args[0] == "run" else [])]
+    proc = subprocess.run(
+        [sys.executable, "-c", _PEAK_MEMORY, str(peak_file), str(Path(sys.executable).with_name("miocp-bench"))]
+        + cli_args,
+        capture_output=True,
+        text=True,
+    )
+    assert proc.returncode == 2 and named in proc.stderr and proc.stderr.count("\n") == 1, proc.stderr
     assert time.monotonic() - start < 60
-    assert usage.ru_maxrss < 1_000_000  # kB: what importing the package takes, no GBs grown
+    assert int(peak_file.read_text()) < 1_000_000  # kB: what importing the package takes, no GBs grown
     assert not (tmp_path / "out").exists()
 
 

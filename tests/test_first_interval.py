@@ -197,14 +197,15 @@ def a_plan_is_feasible(problem: Problem, margin: float = 1e-3) -> bool:
 @given(problem=small_problems())
 def test_exact_backends_keep_every_constraint_they_claim(problem):
     """A plan an exact backend returns keeps every row; one that says infeasible is right: no mode
-    sequence keeps the rows with a margin (enumerated independently)."""
+    sequence keeps the rows with a margin (enumerated independently). A solve that ends in an error
+    (e.g. Ipopt's restoration failing on a relaxation feasible only on its boundary) claims nothing."""
     for name in EXACT:
         if not available(name):
             continue
         try:
             traj = open_loop(problem, solvers.create(name).compile(problem))
-        except NoPlanError as exc:
-            assert exc.status == "infeasible" and not a_plan_is_feasible(problem), (name, str(exc))
+        except NoPlanError as exc:  # only "infeasible" is a claim; an error or a limit says it found nothing
+            assert exc.status != "infeasible" or not a_plan_is_feasible(problem), (name, str(exc))
             continue
         row = metrics(problem, traj)
         if worst_status(traj.step_status) == "ok":

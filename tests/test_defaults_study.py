@@ -12,7 +12,7 @@ import pytest
 import solvers
 from benchmark.metrics import metrics
 from benchmark.simulate import closed_loop
-from formulations.random_switched import random_switched
+from formulations.library.random_switched import random_switched
 from tools.defaults_study import distribution, interleaved, main, markdown, per_problem
 
 FASTEST_CASES = pd.DataFrame(

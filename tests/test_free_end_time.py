@@ -12,7 +12,7 @@ import solvers
 from benchmark.metrics import metrics
 from benchmark.runner import Case, run_case
 from benchmark.simulate import closed_loop, open_loop
-from formulations.mintoc_time import DOUBLE_INTEGRATOR_MIN_TIME_S
+from formulations.library.mintoc.time_optimal import DOUBLE_INTEGRATOR_MIN_TIME_S
 from formulations.problem import ProblemError
 from solvers.transcription.nlp import RelaxedNlp
 

@@ -12,7 +12,7 @@ import pytest
 
 import formulations
 from benchmark.runner import Case, run_case
-from formulations.mintoc import LOTKA_VOLTERRA_REFERENCE as REF
+from formulations.library.mintoc.lotka_volterra import LOTKA_VOLTERRA_REFERENCE as REF
 
 pytestmark = pytest.mark.slow
 

@@ -22,8 +22,12 @@ import formulations
 from benchmark.metrics import metrics
 from benchmark.simulate import open_loop
 from benchmark.suite import builtin_suite
-from formulations import mintoc
 from formulations.integrators import step_function
+from formulations.library.mintoc.egerstedt import EGERSTEDT_REFERENCE
+from formulations.library.mintoc.f8_aircraft import F8_SWITCH_TIMES_S, F8_TIME_OPTIMAL_S
+from formulations.library.mintoc.fuller import FULLER_REFERENCE, FULLER_SOFT_REFERENCE
+from formulations.library.mintoc.lotka_volterra import LOTKA_VOLTERRA_MULTIMODE_REFERENCE
+from formulations.library.mintoc.tanks import DOUBLE_TANK_MIN_LEVEL, DOUBLE_TANK_REFERENCE
 from formulations.problem import Problem, ProblemError
 from solvers.backends.relaxed import round_plan
 from solvers.base import Compiled, Solution
@@ -231,7 +235,7 @@ def test_relaxed_value_euler_and_rk4_converge_first_order(scenario):
 def three_switch_plan(problem: Problem) -> np.ndarray:
     """F8_SWITCH_TIMES_S on the problem's grid: +xi, -xi, +xi, -xi by interval midpoints (N x 2)."""
     mid_s = (np.arange(problem.n_intervals) + 0.5) * problem.dt_s
-    plus = (np.searchsorted(mintoc.F8_SWITCH_TIMES_S, mid_s) % 2 == 0).astype(int)
+    plus = (np.searchsorted(F8_SWITCH_TIMES_S, mid_s) % 2 == 0).astype(int)
     return np.array([problem.modes_to_w([m]) for m in plus])
 
 
@@ -254,7 +258,7 @@ def test_f8_fixed_plan_euler_and_rk4_converge_first_order():
 def test_lotka_volterra_multimode_published_values(sur_runs):
     # mintOC "Lotka Volterra Multimode fishing problem" (n_u = 400): relaxed 1.82875272, CIA 1.82878681.
     problem, row, _ = sur_runs["lotka_volterra_multimode"]
-    ref = mintoc.LOTKA_VOLTERRA_MULTIMODE_REFERENCE
+    ref = LOTKA_VOLTERRA_MULTIMODE_REFERENCE
     assert row["relaxed_cost"] == pytest.approx(ref["relaxed"], abs=1e-4)
     traj = open_loop(problem, PlanCompiled(problem, rounding=cia_plan))
     cia_row = metrics(problem, traj)
@@ -267,14 +271,14 @@ def test_egerstedt_published_relaxed_value(sur_runs):
     # mintOC "Egerstedt standard problem": relaxed 0.9959 with n_u = 40 (four digits). With the
     # constraint on x2 instead of x1 it would be 0.9894, outside this tolerance.
     _, row, _ = sur_runs["egerstedt"]
-    assert row["relaxed_cost"] == pytest.approx(mintoc.EGERSTEDT_REFERENCE["relaxed"], abs=1e-3)
+    assert row["relaxed_cost"] == pytest.approx(EGERSTEDT_REFERENCE["relaxed"], abs=1e-3)
 
 
 def test_double_tank_against_the_published_minlp_solution(sur_runs):
     # mintOC "Double Tank (GEKKO)": APOPT's MINLP solution 4.767757 on a 202-node collocation grid.
     # Another discretisation, so only: our relaxation is below it, our rounded plan within 2 %.
     _, row, _ = sur_runs["double_tank"]
-    published = mintoc.DOUBLE_TANK_REFERENCE["minlp_gekko_apopt"]
+    published = DOUBLE_TANK_REFERENCE["minlp_gekko_apopt"]
     assert row["relaxed_cost"] < published
     assert row["cost"] == pytest.approx(published, rel=0.02)
 
@@ -282,11 +286,11 @@ def test_double_tank_against_the_published_minlp_solution(sur_runs):
 def test_fuller_published_relaxed_values():
     # mintOC "Fuller's problem": relaxed 1.5296058e-05 (Optimica + Ipopt, grid not stated): within 0.1 %.
     hard = relaxed_value(formulations.build("fuller"), **TIGHT)
-    assert hard == pytest.approx(mintoc.FULLER_REFERENCE["relaxed"], rel=1e-3)
+    assert hard == pytest.approx(FULLER_REFERENCE["relaxed"], rel=1e-3)
     # mintOC "Fuller's initial value problem": relaxed 1.45412214e-05 with n_u = 150: within 1 % (we get
     # 0.4 % less on N = 150 with RK4; their Radau collocation is another discretisation).
     soft = relaxed_value(formulations.build("fuller_soft", n_intervals=150), **TIGHT)
-    assert soft == pytest.approx(mintoc.FULLER_SOFT_REFERENCE["relaxed"], rel=1e-2)
+    assert soft == pytest.approx(FULLER_SOFT_REFERENCE["relaxed"], rel=1e-2)
     assert soft < hard  # the penalty relaxes the end condition
 
 
@@ -309,11 +313,11 @@ def test_f8_published_time_optimum_is_reachable():
         return x
 
     with np.errstate(over="ignore", invalid="ignore"):  # trial steps far off blow the cubic dynamics up
-        reached = least_squares(miss, [1.1, 1.5, 3.1], args=(mintoc.F8_TIME_OPTIMAL_S,), xtol=1e-14, ftol=1e-14)
+        reached = least_squares(miss, [1.1, 1.5, 3.1], args=(F8_TIME_OPTIMAL_S,), xtol=1e-14, ftol=1e-14)
         short = least_squares(miss, reached.x, args=(3.78,), xtol=1e-14, ftol=1e-14)
-    assert np.linalg.norm(miss(reached.x, mintoc.F8_TIME_OPTIMAL_S)) < 1e-10
-    assert 0 < reached.x[0] < reached.x[1] < reached.x[2] < mintoc.F8_TIME_OPTIMAL_S
-    assert reached.x == pytest.approx(mintoc.F8_SWITCH_TIMES_S, abs=1e-2)  # ill-conditioned at the minimum time
+    assert np.linalg.norm(miss(reached.x, F8_TIME_OPTIMAL_S)) < 1e-10
+    assert 0 < reached.x[0] < reached.x[1] < reached.x[2] < F8_TIME_OPTIMAL_S
+    assert reached.x == pytest.approx(F8_SWITCH_TIMES_S, abs=1e-2)  # ill-conditioned at the minimum time
     assert np.linalg.norm(miss(short.x, 3.78)) > 1e-4
 
 
@@ -343,7 +347,7 @@ def test_double_tank_levels_stay_clear_of_the_sqrt_guard(sur_runs):
     problem, _, frame = sur_runs["double_tank"]
     levels = frame[list(problem.state_names)].to_numpy()
     assert levels[:, 0].min() >= 1.0 - 1e-9  # x1' > 0 whenever x1 < 1, see DOUBLE_TANK_MIN_LEVEL
-    assert levels.min() > 10 * mintoc.DOUBLE_TANK_MIN_LEVEL
+    assert levels.min() > 10 * DOUBLE_TANK_MIN_LEVEL
 
 
 # ----------------------------------------------------------------------------- chattering

@@ -1,5 +1,6 @@
-"""The new mintOC problems (formulations/mintoc_tanks.py, formulations/mintoc_more.py): published values
-and an independent SciPy re-simulation.
+"""The newer mintOC problems (formulations/library/mintoc/: the multimode tanks, Van der Pol, Fuller's
+multimode problem, Lotka-Volterra with dwell times, the quadrotor): published values and an independent
+SciPy re-simulation.
 
 The right-hand sides below are typed again from the mintOC pages, in their original form (a chosen
 pump, inflow or damping coefficient, no outer convexification), and integrated by SciPy's
@@ -18,7 +19,10 @@ import formulations
 import solvers
 from benchmark.metrics import metrics
 from benchmark.simulate import open_loop
-from formulations import mintoc_more, mintoc_tanks
+from formulations.library.mintoc.fuller import FULLER_MULTIMODE_REFERENCE
+from formulations.library.mintoc.lotka_volterra import LOTKA_VOLTERRA_DWELL_REFERENCE, LOTKA_VOLTERRA_DWELL_S
+from formulations.library.mintoc.tanks import DOUBLE_TANK_MULTIMODE_REFERENCE, TANK_MIN_LEVEL, THREE_TANK_REFERENCE
+from formulations.library.mintoc.van_der_pol import VAN_DER_POL_REFERENCE
 from solvers.transcription.nlp import RelaxedNlp
 from tests_helpers import integrate_plan
 from tools.mintoc_docs import KnownPlan
@@ -85,7 +89,7 @@ def test_three_tank_published_values(cia_runs):
     # step per interval (the page's CasADi code), i.e. our default discretisation exactly. So only the
     # rounding of the published numbers (6 decimals) and Ipopt's tolerance separate them: 1e-5.
     _, row, _ = cia_runs["three_tank_multimode"]
-    ref = mintoc_tanks.THREE_TANK_REFERENCE
+    ref = THREE_TANK_REFERENCE
     assert row["relaxed_cost"] == pytest.approx(ref["relaxed"], abs=1e-5)
     # CIA: ours is 8.789482, 5e-6 below the published CIA value; both minimise the same integral error on
     # the same relaxed plan, and CIA's optimum need not be unique, so 1e-4 (a hundredth of the CIA gap).
@@ -103,7 +107,7 @@ def test_three_tank_published_value_rules_out_the_older_bypass_reading():
     older = dataclasses.replace(base, mode_dynamics=[*base.mode_dynamics[:2], ca.vertcat(-bypass, 0, bypass)])
     res = RelaxedNlp(older).solve(older.x0, 0.0, older.p_default)
     assert res.status == "ok"
-    assert abs(res.objective - mintoc_tanks.THREE_TANK_REFERENCE["relaxed"]) > 1e-2
+    assert abs(res.objective - THREE_TANK_REFERENCE["relaxed"]) > 1e-2
 
 
 def test_double_tank_multimode_relaxation_is_the_double_tanks(cia_runs):
@@ -117,7 +121,7 @@ def test_double_tank_multimode_relaxation_is_the_double_tanks(cia_runs):
     single_relaxed = metrics(single, traj)["relaxed_cost"]
     assert row["relaxed_cost"] <= single_relaxed + 1e-9
     assert row["relaxed_cost"] == pytest.approx(single_relaxed, rel=1e-4)
-    assert row["relaxed_cost"] > 1.5 * mintoc_tanks.DOUBLE_TANK_MULTIMODE_REFERENCE["published_relaxed"]
+    assert row["relaxed_cost"] > 1.5 * DOUBLE_TANK_MULTIMODE_REFERENCE["published_relaxed"]
 
 
 def test_van_der_pol_published_values(cia_runs):
@@ -128,7 +132,7 @@ def test_van_der_pol_published_values(cia_runs):
     # 1.29992 and pass too, so the coefficients were taken from the page's LaTeX source (c = (-1, 0.75, -2));
     # flipping every sign (undamped growth) gives 57.0 and fails.
     _, row, _ = cia_runs["van_der_pol_binary"]
-    ref = mintoc_more.VAN_DER_POL_REFERENCE
+    ref = VAN_DER_POL_REFERENCE
     assert row["relaxed_cost"] == pytest.approx(ref["relaxed"], rel=5e-3)
     assert row["relaxed_cost"] < ref["relaxed"]  # ours is below: the published plan is not optimal on our grid
     # CIA: ours 1.297478 against 1.30273681, the same 0.4 % offset as the relaxed values; the CIA gaps
@@ -154,7 +158,7 @@ def test_cia_plan_cost_agrees_with_scipy(cia_runs, scenario):
 def test_tank_levels_stay_clear_of_the_sqrt_guard(cia_runs, scenario):
     problem, _, frame = cia_runs[scenario]
     levels = frame[list(problem.state_names)].to_numpy()
-    assert levels.min() > 1.0 > 10 * mintoc_tanks.TANK_MIN_LEVEL
+    assert levels.min() > 1.0 > 10 * TANK_MIN_LEVEL
 
 
 # ------------------------------------------------------------- Fuller multimode, Lotka-Volterra with dwell times
@@ -196,7 +200,7 @@ def test_fuller_multimode_published_values(dwell_and_multimode_runs):
     # CIA: ours 3.09e-04 beats the published 4.22e-04: both minimise the integral error of their own
     # relaxed plan, which differ; the plan's cost is checked by SciPy below.
     problem, row, _ = dwell_and_multimode_runs["fuller_multimode", "cia"]
-    ref = mintoc_more.FULLER_MULTIMODE_REFERENCE
+    ref = FULLER_MULTIMODE_REFERENCE
     assert ref["relaxed"] * 0.98 < row["relaxed_cost"] < ref["relaxed"]
     assert row["relaxed_cost"] < row["cost"] < ref["cia"]
     assert problem.nw == 4 and len(problem.mode_groups) == 1
@@ -205,14 +209,14 @@ def test_fuller_multimode_published_values(dwell_and_multimode_runs):
 def test_dwell_times_hold_in_cia_and_are_broken_by_sur(dwell_and_multimode_runs):
     problem, cia_row, cia_frame = dwell_and_multimode_runs["lotka_volterra_dwell", "cia"]
     _, sur_row, _ = dwell_and_multimode_runs["lotka_volterra_dwell", "sur"]
-    ref = mintoc_more.LOTKA_VOLTERRA_DWELL_REFERENCE
+    ref = LOTKA_VOLTERRA_DWELL_REFERENCE
     assert cia_row["mode_violations"] == 0 and sur_row["mode_violations"] > 0
     assert cia_row["switches"] == ref["cia_dwell_0.6_switches"] < sur_row["switches"]
     assert cia_row["cost"] == pytest.approx(ref["cia_dwell_0.6"], rel=1e-5)
     assert cia_row["relaxed_cost"] == pytest.approx(ref["relaxed"], abs=3e-3)  # as lotka_volterra's
     modes = cia_frame["mode_fishing"].to_numpy()[:-1].astype(int)
     runs = np.diff(np.flatnonzero(np.r_[True, np.diff(modes) != 0, True]))
-    assert (runs[:-1] * problem.dt_s >= mintoc_more.LOTKA_VOLTERRA_DWELL_S - 1e-9).all()  # the last run is exempt
+    assert (runs[:-1] * problem.dt_s >= LOTKA_VOLTERRA_DWELL_S - 1e-9).all()  # the last run is exempt
 
 
 @pytest.mark.parametrize("scenario", ["fuller_multimode", "lotka_volterra_dwell"])

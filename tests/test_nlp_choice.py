@@ -274,7 +274,7 @@ def test_the_warm_up_pays_the_race_a_closed_loop_pays():
     warm samples are made as a closed loop makes them (the cold race included): fatrop's then cost
     thousands of iterations, and Ipopt is chosen. Measured only on the warm solves, fatrop looked
     as cheap as Ipopt there and was chosen, and its closed loop was 15 times slower."""
-    from formulations.random_switched import random_switched
+    from formulations.library.random_switched import random_switched
 
     compiled = solvers.create("sur", jit="off").compile(random_switched(seed=21))
     assert compiled.nlp_solver == "ipopt", compiled.nlp_choice

@@ -1,4 +1,4 @@
-"""Tests for the NSB core (formulations.nsb) and the paper's scenarios (formulations.nsb_paper)."""
+"""Tests for the NSB core (formulations.nsb) and the paper's scenarios (formulations.library.nsb.paper)."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import formulations
-from formulations import nsb_paper
+from formulations.library.nsb.paper import MODE_NAMES, UNSEEN_OFFSET_M, NsbParams
 from formulations.nsb import (
     DISTANCE_EPS_M2,
     clik_task,
@@ -125,8 +125,8 @@ def _term_scale(pt, ref) -> float:
 
 def test_composite_order_names(paper_tasks):
     assert [order for order, _ in paper_tasks.composites] == [("obstacle", "motion"), ("motion", "obstacle")]
-    assert nsb_paper.MODE_NAMES[("obstacle", "motion")] == "A"
-    assert nsb_paper.MODE_NAMES[("motion", "obstacle")] == "B"
+    assert MODE_NAMES[("obstacle", "motion")] == "A"
+    assert MODE_NAMES[("motion", "obstacle")] == "B"
 
 
 def test_composites_reproduce_paper_eqs_19_20(paper_tasks):
@@ -328,7 +328,7 @@ def test_sensing_beyond_radius(static_problem):
     x = _state_with_robot1_at(static_problem, [8.4, 10.5])  # 1.6 m from (10, 10.5), 2.04 m from (8, 12.5)
     p = env.measure(0.3, x, {}).reshape(3, 6)
     assert p[0, 4] == 0.0
-    np.testing.assert_allclose(p[0, 0:2], [8.4 + nsb_paper.UNSEEN_OFFSET_M, 10.5])
+    np.testing.assert_allclose(p[0, 0:2], [8.4 + UNSEEN_OFFSET_M, 10.5])
 
 
 def test_sensing_keeps_the_closest_obstacle(static_problem):
@@ -421,7 +421,7 @@ def test_logic_rule(static_problem):
 def test_mode_cost_of_a_only_while_nothing_is_sensed(static_problem):
     prob = static_problem
     env = prob.environment
-    weight = nsb_paper.NsbParams().preference_weight
+    weight = NsbParams().preference_weight
     assert weight > 0
     # nothing sensed: A carries the preference cost, B none
     x = np.array(prob.x0, float)

@@ -15,7 +15,9 @@ import formulations
 import solvers
 from benchmark.metrics import metrics
 from benchmark.simulate import closed_loop
-from formulations import nsb_extended
+from formulations.library.nsb.crossing import CrossingParams, build_crossing, crossing_reference_run, generate_crossing
+from formulations.library.nsb.field import FieldWorld, reference_run
+from formulations.library.nsb.paper import Obstacle
 from formulations.nsb import (
     NullSpaceProjector,
     augmented_projector,
@@ -27,10 +29,6 @@ from formulations.nsb import (
     distance,
     formation_task,
 )
-from formulations.nsb_crossing import crossing_reference_run
-from formulations.nsb_extended import CrossingParams, FieldWorld, generate_crossing
-from formulations.nsb_field import reference_run
-from formulations.nsb_paper import Obstacle
 from formulations.nsb_supervisor import SAFE, FiniteStateSupervisor, Threat, threat_function
 from formulations.problem import ProblemError
 from solvers.backends.logic import rule_takes_memory
@@ -276,7 +274,7 @@ def test_crossing_separates_per_robot_formation_does_not():
 def test_crossing_size_scales_with_n():
     problem = formulations.build("nsb_crossing_30")
     assert problem.nx == 60 and problem.n_groups == 30 and problem.separability() == ""
-    assert nsb_extended.build_crossing(7).nx == 14
+    assert build_crossing(7).nx == 14
 
 
 def test_generator_is_seeded():
@@ -354,7 +352,7 @@ def test_the_reference_supervisor_finds_the_unavoidable_layouts_of_the_unchecked
     obstacle when the neighbour became the closest object): the reference run finds the same 0.64 m.
     """
     unchecked = {"moving_speed_mps": (0.8, 2.0), "sensing_radius_m": 1.5, "head_on_offset_m": 0.0}
-    old = nsb_extended.build_crossing(30, require_avoidable=False, **unchecked)
+    old = build_crossing(30, require_avoidable=False, **unchecked)
     assert old.metadata["avoidable"] is False
     assert old.metadata["reference_violation_m"] == pytest.approx(0.641, abs=1e-3)
     run = crossing_reference_run(old.metadata["params"], old.metadata["layout"])
@@ -376,8 +374,8 @@ def test_reference_run_on_hand_made_crossings():
     assert one_robot(0.5).clearance_m[0] < -0.5  # a sensing radius inside the safe distance sees too late
     crowded = {"lane_spacing_m": 0.8, "head_on_offset_m": 0.1, "min_obstacle_gap_m": 1.0}  # robots 0.8 m apart
     with pytest.raises(ProblemError, match="^require_avoidable: no layout found"):
-        nsb_extended.build_crossing(2, **crowded)
-    labelled = nsb_extended.build_crossing(2, require_avoidable=False, **crowded)
+        build_crossing(2, **crowded)
+    labelled = build_crossing(2, require_avoidable=False, **crowded)
     assert labelled.metadata["avoidable"] is False and labelled.metadata["reference_violation_m"] >= 0.2
 
 
@@ -438,7 +436,7 @@ def test_bad_parameters_name_the_field():
     with pytest.raises(ProblemError, match="noise_std_m"):
         formulations.build("nsb_crossing_3", noise_std_m=-1.0)
     with pytest.raises(ProblemError, match="n_robots"):
-        nsb_extended.build_crossing(0)
+        build_crossing(0)
     with pytest.raises(ProblemError, match="bogus"):
         formulations.build("nsb_formation", bogus=1)
     with pytest.raises(ProblemError, match="offsets_m"):

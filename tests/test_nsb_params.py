@@ -8,7 +8,7 @@ import pytest
 
 import formulations
 from formulations import Agent, ProblemError
-from formulations.nsb_paper import Obstacle
+from formulations.library.nsb.paper import Obstacle
 
 
 @pytest.mark.parametrize(

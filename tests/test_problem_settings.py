@@ -12,7 +12,10 @@ import numpy as np
 import pytest
 
 import formulations
-from formulations import Discretisation, PlantSimulation, Problem, ProblemError, ScenarioSettings, mintoc
+from formulations import Discretisation, PlantSimulation, Problem, ProblemError, ScenarioSettings
+from formulations.library.mintoc.egerstedt import egerstedt
+from formulations.library.mintoc.fuller import fuller_soft
+from formulations.library.mintoc.lotka_volterra import EULER_SUBSTEPS, lotka_volterra
 from formulations.registry import DISCRETISATION_OPTIONS, builder
 from tests.test_problem import tiny, tiny_kwargs
 
@@ -133,9 +136,9 @@ def test_every_attribute_has_its_one_type_once_built():
 
 def test_mintoc_builders_keep_their_options_in_order_with_their_defaults():
     expected = {
-        mintoc.lotka_volterra: ("euler", mintoc.EULER_SUBSTEPS, "euler", mintoc.EULER_SUBSTEPS),
-        mintoc.egerstedt: ("rk4", 4, "rk4", 10),
-        mintoc.fuller_soft: ("rk4", 1, "rk4", 4),
+        lotka_volterra: ("euler", EULER_SUBSTEPS, "euler", EULER_SUBSTEPS),
+        egerstedt: ("rk4", 4, "rk4", 10),
+        fuller_soft: ("rk4", 1, "rk4", 4),
     }
     for fn, defaults in expected.items():
         parameters = list(inspect.signature(fn).parameters.values())
@@ -146,7 +149,7 @@ def test_mintoc_builders_keep_their_options_in_order_with_their_defaults():
 def test_the_options_reach_the_settings_through_the_registry_and_direct_calls():
     built = formulations.build("lotka_volterra", n_intervals="10", integrator="rk4", substeps="4")
     assert built.settings == ScenarioSettings(Discretisation("rk4", 4), PlantSimulation("euler", 120), 12.0)
-    direct = mintoc.lotka_volterra(10, "rk4", 4, plant_substeps=6)
+    direct = lotka_volterra(10, "rk4", 4, plant_substeps=6)
     assert direct.settings == ScenarioSettings(Discretisation("rk4", 4), PlantSimulation("euler", 6), 12.0)
     dwell = formulations.build("lotka_volterra_dwell", substeps=10)  # through **options to lotka_volterra
     assert dwell.settings.discretisation == Discretisation("euler", 10) and dwell.mode_rules is not None

@@ -19,7 +19,7 @@ import formulations
 from benchmark.simulate import open_loop
 from formulations import ModeGroup, Problem
 from formulations.integrators import step_function
-from formulations.nsb_paper import NsbParams, Obstacle, build_from_params
+from formulations.library.nsb.paper import NsbParams, Obstacle, build_from_params
 from solvers.backends.highs import HighsSolver
 from solvers.backends.scip import ScipSolver
 from solvers.base import Availability, SolverError

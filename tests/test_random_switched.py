@@ -15,11 +15,11 @@ import solvers
 from benchmark.simulate import open_loop
 from formulations import registry
 from formulations.integrators import step_function
+from formulations.library.random_switched import INTERVALS_DRAWN, MODES_DRAWN, STATES_DRAWN, random_switched
 from formulations.problem import ProblemError
-from formulations.random_switched import INTERVALS_DRAWN, MODES_DRAWN, STATES_DRAWN, random_switched
 from formulations.shapes import _function, _structure
 
-SPEC = "formulations.random_switched:random_switched"
+SPEC = "formulations.library.random_switched:random_switched"
 ROOT = Path(__file__).resolve().parents[1]
 
 

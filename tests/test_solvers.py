@@ -200,7 +200,7 @@ def test_scenario_parameters_are_validated_by_name():
         formulations.build("nsb_static", predictor="oracle")
     with pytest.raises(ProblemError, match="^sensing_radius_m"):
         formulations.build("nsb_static", sensing_radius_m=0.0)
-    from formulations.nsb_paper import Obstacle
+    from formulations.library.nsb.paper import Obstacle
 
     slow = formulations.build("nsb_dynamic", moving_obstacle=Obstacle((10.0, 0.0), (0.0, 1.0)))
     np.testing.assert_allclose(slow.environment.positions(2.0)[0], [10.0, 2.0])

@@ -17,8 +17,8 @@ import formulations
 import solvers
 from benchmark.runner import Case, run_case
 from benchmark.simulate import _valid_plan, open_loop
-from formulations.mintoc import F8_SWITCH_TIMES_S, F8_TIME_OPTIMAL_S
-from formulations.mintoc_time import DOUBLE_INTEGRATOR_MIN_TIME_S
+from formulations.library.mintoc.f8_aircraft import F8_SWITCH_TIMES_S, F8_TIME_OPTIMAL_S
+from formulations.library.mintoc.time_optimal import DOUBLE_INTEGRATOR_MIN_TIME_S
 from formulations.mode_rules import ModeRules
 from solvers.backends.sto import allocate_intervals
 from solvers.base import Solution, SolverError

@@ -12,8 +12,8 @@ import formulations
 import solvers
 from benchmark.metrics import metrics
 from benchmark.simulate import open_loop
+from formulations.library.switched_lq import draw
 from formulations.problem import ProblemError
-from formulations.switched_lq import draw
 from solvers.backends.bnb import relaxation_is_convex
 from solvers.transcription.nlp import RelaxedNlp
 

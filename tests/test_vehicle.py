@@ -17,11 +17,11 @@ from benchmark.metrics import metrics
 from benchmark.simulate import closed_loop, open_loop
 from formulations import registry
 from formulations.integrators import step_function
+from formulations.library.vehicle import vehicle_gears
 from formulations.problem import ProblemError
 from formulations.shapes import _function, _structure
-from formulations.vehicle import vehicle_gears
 
-SPEC = "formulations.vehicle:vehicle_gears"
+SPEC = "formulations.library.vehicle:vehicle_gears"
 ROOT = Path(__file__).resolve().parents[1]
 
 

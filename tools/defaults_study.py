@@ -4,7 +4,7 @@
 the default ``sur`` and its other configurations (:data:`CONFIGS`: ``nlp=fatrop``, ``nlp=ipopt``,
 each also with ``jit=off``; ``decompose=false`` where the problem separates per agent) on
 
-- K instances of :func:`formulations.random_switched.random_switched` (seeds 0..K-1, their sizes
+- K instances of :func:`formulations.library.random_switched.random_switched` (seeds 0..K-1, their sizes
   drawn by the seed),
 - every shipped library scenario that runs closed loop (``--library``: all, none, or a list),
 - ``vehicle_gears`` (``--no-vehicle`` leaves it out).
@@ -61,7 +61,10 @@ WITHIN = 1.5
 """The default is meant to be within this factor of the fastest converged configuration."""
 RANDOM = "random_switched"
 VEHICLE = "vehicle_gears"
-MODULES = {RANDOM: "formulations.random_switched:random_switched", VEHICLE: "formulations.vehicle:vehicle_gears"}
+MODULES = {
+    RANDOM: "formulations.library.random_switched:random_switched",
+    VEHICLE: "formulations.library.vehicle:vehicle_gears",
+}
 """The two by module path where the installed entry points do not have them yet."""
 JIT_ENV = "MIOCP_BENCH_JIT"
 SKIPPED = "skipped"

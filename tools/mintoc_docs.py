@@ -6,7 +6,7 @@ limit), ``cia`` with at most four switches and ``bnb`` (time-limited), for F-8 a
 three-switch control on the grid, then Fuller's problem with
 ``sur`` on several grids (its chattering: switches grow with N), and writes ``DIR/mintoc.md``.
 Every number in that file comes from these runs or from the reference values in
-:mod:`formulations.mintoc`; nothing is typed by hand. It takes a few minutes on 2 cores.
+:mod:`formulations.library.mintoc`; nothing is typed by hand. It takes a few minutes on 2 cores.
 """
 
 from __future__ import annotations
@@ -28,7 +28,7 @@ from benchmark.runner import Case, package_version, run_case
 from benchmark.simulate import open_loop, worst_status
 from benchmark.storage import atomic_write_text
 from benchmark.tables import markdown_grid
-from formulations import mintoc
+from formulations.library.mintoc.f8_aircraft import F8_SWITCH_TIMES_S
 from formulations.problem import Problem
 from solvers.base import Compiled, Solution
 
@@ -124,10 +124,10 @@ class KnownPlan(Compiled):
 
 
 def f8_three_switch_row(problem: Problem) -> dict:
-    """F-8's control that reaches x(T) = 0 (mintoc.F8_SWITCH_TIMES_S), sampled at the interval midpoints,
+    """F-8's control that reaches x(T) = 0 (F8_SWITCH_TIMES_S), sampled at the interval midpoints,
     evaluated open loop like any plan: what the nonconvex relaxation misses."""
     mid_s = (np.arange(problem.n_intervals) + 0.5) * problem.dt_s
-    plus = np.searchsorted(mintoc.F8_SWITCH_TIMES_S, mid_s) % 2 == 0  # +xi first, then alternating
+    plus = np.searchsorted(F8_SWITCH_TIMES_S, mid_s) % 2 == 0  # +xi first, then alternating
     w = np.array([problem.modes_to_w([problem.mode_index("plus_xi" if on else "minus_xi")]) for on in plus])
     traj = open_loop(problem, KnownPlan(problem, w))
     return {
@@ -242,8 +242,8 @@ def header(started_at: str, elapsed_s: float, command: str = COMMAND) -> str:
             "(local for nonconvex relaxations). Fuller's objective is ~1.5e-5, so its relaxed NLPs (bnb's nodes "
             f"included) are solved to tol = {TIGHT_TOL:g}: Ipopt's default 1e-8 is ~1 % of that objective. "
             "Problem definitions, equations, sources and how each reference "
-            "value was obtained: the docstrings of `formulations/mintoc.py`, `formulations/mintoc_tanks.py` and "
-            "`formulations/mintoc_more.py`; the independent checks (SciPy re-simulation, published values, "
+            "value was obtained: the docstrings of the modules of `formulations/library/mintoc/` "
+            "(one per problem kind); the independent checks (SciPy re-simulation, published values, "
             "convergence): `tests/test_mintoc.py` and `tests/test_mintoc_more.py`.",
             "",
         ]

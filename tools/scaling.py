@@ -1,7 +1,7 @@
 """Step time of the MPC supervisor against the number of robots and the horizon.
 
 ``python -m tools.scaling --out docs/`` runs closed loops of ``nsb_crossing_<n>`` (n robots
-crossing a field through static and moving obstacles, :mod:`formulations.nsb_extended`) for
+crossing a field through static and moving obstacles, :mod:`formulations.library.nsb.extended`) for
 n = 3, 10, 30, 100 at N = 60 intervals of 50 ms (T = 3 s, the paper's), and for N = 20, 60, 120
 at n = 3 (same 50 ms intervals: T = 1, 3, 6 s), each with several ``sur`` configurations:
 
@@ -60,7 +60,7 @@ def crossing(n_robots: int, n_intervals: int, t_final_s: float):
     name = f"nsb_crossing_{n_robots}"
     if name in formulations.scenarios():
         return formulations.build(name, **overrides)
-    from formulations.nsb_extended import build_crossing
+    from formulations.library.nsb.crossing import build_crossing
 
     return build_crossing(n_robots, scenario=name, **overrides)
 

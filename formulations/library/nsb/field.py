@@ -1,6 +1,6 @@
 """The field of the NSB scenarios beyond the paper: the world with its static and moving obstacles
 and noisy sensors (:class:`FieldWorld`), the checks their parameters share, and the problem pieces
-both families use (mode names, preference costs, clearances). See :mod:`formulations.nsb_extended`."""
+both families use (mode names, preference costs, clearances). See :mod:`formulations.library.nsb.extended`."""
 
 from __future__ import annotations
 
@@ -11,10 +11,10 @@ from dataclasses import dataclass, fields, replace
 import casadi as ca
 import numpy as np
 
-from . import limits
-from .limits import check_count
-from .nsb_paper import PARAMS_PER_ROBOT, UNSEEN_OFFSET_M, Obstacle
-from .problem import ProblemError
+from ... import limits
+from ...limits import check_count
+from ...problem import ProblemError
+from .paper import PARAMS_PER_ROBOT, UNSEEN_OFFSET_M, Obstacle
 
 PREDICTORS = ("static", "constant_velocity")
 RULES = ("fsm", "paper")

@@ -42,11 +42,11 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from .errors import ProblemError
-from .limits import MAX_INTERVALS
-from .problem import ModeGroup, PathConstraint, Problem
-from .registry import builder
-from .settings import Discretisation, ScenarioSettings
+from ..errors import ProblemError
+from ..limits import MAX_INTERVALS
+from ..problem import ModeGroup, PathConstraint, Problem
+from ..registry import builder
+from ..settings import Discretisation, ScenarioSettings
 
 __all__ = ["RandomSwitched", "draw", "draw_structure", "random_switched"]
 

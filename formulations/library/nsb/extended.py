@@ -1,7 +1,7 @@
 """NSB beyond the paper: many robots crossing a field, and a formation with h = 3 tasks.
 
 Two scenario families, built from the NSB core (:mod:`formulations.nsb`) and the paper's problem
-structure (:mod:`formulations.nsb_paper`: per-robot parameters, soft safe distance, eq. 10 cost):
+structure (:mod:`formulations.library.nsb.paper`: per-robot parameters, soft safe distance, eq. 10 cost):
 
 - ``nsb_crossing_<n>``: n robots (any n >= 1; 3, 10, 30 registered) cross a field from west to east
   in parallel lanes, through seeded static obstacles and obstacles that move across the lanes.
@@ -13,7 +13,7 @@ structure (:mod:`formulations.nsb_paper`: per-robot parameters, soft safe distan
   distance, moving obstacles are no faster than the task can follow, and a reference supervisor
   that sees what the robots see crosses it within ``avoid_tolerance_m`` of the safe distance
   (obstacles it fails near are redrawn; ``problem.metadata["avoidable"]``, see
-  :class:`~formulations.nsb_crossing.CrossingParams`). ``robot_task=True``
+  :class:`~formulations.library.nsb.crossing.CrossingParams`). ``robot_task=True``
   (``nsb_crossing_h3_<n>``; 3 and 10 registered) instead adds the inter-robot collision-avoidance
   task on the neighbour's *state* (h = 3, M = 6 per robot): the robots are coupled and solved
   centralized.
@@ -43,11 +43,11 @@ clearances (``rule="fsm"``, default), or the paper's stateless rule for h = 2 (`
 
 from __future__ import annotations
 
-from .nsb_crossing import CrossingLayout, CrossingParams, build_crossing, build_crossing_from_params, generate_crossing
-from .nsb_field import FieldWorld
-from .nsb_formation import FormationParams, build_formation
-from .problem import Problem
-from .registry import builder, keyword_options
+from ...problem import Problem
+from ...registry import builder, keyword_options
+from .crossing import CrossingLayout, CrossingParams, build_crossing, build_crossing_from_params, generate_crossing
+from .field import FieldWorld
+from .formation import FormationParams, build_formation
 
 
 @builder(

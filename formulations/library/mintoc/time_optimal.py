@@ -12,11 +12,11 @@ from __future__ import annotations
 
 import casadi as ca
 
-from .mintoc import F8_REFERENCE, F8_TIME_OPTIMAL_S, F8_XI_RAD, f8_rhs
-from .parts import ModeGroup, PathConstraint
-from .problem import Problem
-from .registry import builder
-from .settings import Discretisation, PlantSimulation, ScenarioSettings
+from ...parts import ModeGroup, PathConstraint
+from ...problem import Problem
+from ...registry import builder
+from ...settings import Discretisation, PlantSimulation, ScenarioSettings
+from .f8_aircraft import F8_REFERENCE, F8_TIME_OPTIMAL_S, F8_XI_RAD, f8_rhs
 
 __all__ = ["DOUBLE_INTEGRATOR_MIN_TIME_S", "double_integrator_min_time", "f8_aircraft_min_time"]
 
@@ -85,7 +85,7 @@ def f8_aircraft_min_time(
     max_time_s: float = 8.0,
 ) -> Problem:
     """The original, time-optimal F-8 aircraft of mintOC: the dynamics of
-    :func:`formulations.mintoc.f8_aircraft` (Kaya and Noakes 2003), minimise T subject to
+    :func:`formulations.library.mintoc.f8_aircraft.f8_aircraft` (Kaya and Noakes 2003), minimise T subject to
     x(T) = 0 (hard). Best known T = 3.78086 s with three switches (mintOC, "an even better
     solution" than Sager's 5.73406). ``horizon_s`` is T's first guess. Three RK4 steps per interval
     (two in the fixed-time variant): with the switching times optimised (``sto``) the plan meets

@@ -34,10 +34,10 @@ import math
 import casadi as ca
 import numpy as np
 
-from .errors import ProblemError
-from .problem import ModeGroup, PathConstraint, Problem
-from .registry import builder
-from .settings import Discretisation, ScenarioSettings
+from ..errors import ProblemError
+from ..problem import ModeGroup, PathConstraint, Problem
+from ..registry import builder
+from ..settings import Discretisation, ScenarioSettings
 
 __all__ = ["GEAR1_MAX_MPS", "GEAR_RATIOS", "vehicle_gears"]
 

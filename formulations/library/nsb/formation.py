@@ -1,6 +1,6 @@
 """``nsb_formation``: robots in a rigid formation whose centroid follows a reference past static and
 moving obstacles, with three team tasks (h = 3, M = 6, one mode group for the team). See
-:mod:`formulations.nsb_extended`."""
+:mod:`formulations.library.nsb.extended`."""
 
 from __future__ import annotations
 
@@ -11,8 +11,11 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from .nsb import ElementaryTask, centroid_task, clik_task, composite_tasks, distance, formation_task
-from .nsb_field import (
+from ...nsb import ElementaryTask, centroid_task, clik_task, composite_tasks, distance, formation_task
+from ...nsb_supervisor import FiniteStateSupervisor, Threat, threat_function
+from ...problem import Agent, ModeGroup, PathConstraint, Problem, ProblemError
+from ...settings import Discretisation, PlantSimulation, ScenarioSettings
+from .field import (
     PREDICTORS,
     FieldWorld,
     check_int,
@@ -24,10 +27,7 @@ from .nsb_field import (
     preference_costs,
     with_overrides,
 )
-from .nsb_paper import Obstacle
-from .nsb_supervisor import FiniteStateSupervisor, Threat, threat_function
-from .problem import Agent, ModeGroup, PathConstraint, Problem, ProblemError
-from .settings import Discretisation, PlantSimulation, ScenarioSettings
+from .paper import Obstacle
 
 # ----------------------------------------------------------------------------- formation
 

@@ -1,12 +1,13 @@
-"""Multimode tank problems of the mintOC library (https://mintoc.de): inflows chosen from several pumps.
+"""Tank problems of the mintOC library (https://mintoc.de): tanks in series, inflows chosen from pumps.
 
 Scenarios (``formulations.build(name)``), one builder each, with equations, sources and reference
 values in its docstring and in ``Problem.metadata["reference"]``:
 
+- ``double_tank``: inflow 1 or 2 into two tanks in series, tracking level 3;
 - ``three_tank_multimode``: three tanks in series, two inflows into the first or a bypass to the third;
 - ``double_tank_multimode``: the double tank with three inflow rates (1, 0.5 or 2) in one SOS1 group.
 
-Both are in outer convexification: the outflows through the tanks' orifices are drift, each mode adds
+All are in outer convexification: the outflows through the tanks' orifices are drift, each mode adds
 its inflow field, the modes form one SOS1 group. ``max_switches`` is the switch limit of the ``cia``
 solver (None: unconstrained CIA, as mintOC's CIA values). Levels are bounded below by TANK_MIN_LEVEL
 to keep sqrt away from 0 in the NLP; it does not bind on these problems (see each builder).
@@ -16,12 +17,74 @@ from __future__ import annotations
 
 import casadi as ca
 
-from .problem import ModeGroup, Problem
-from .registry import builder
-from .settings import Discretisation, PlantSimulation, ScenarioSettings
+from ...problem import ModeGroup, Problem
+from ...registry import builder
+from ...settings import Discretisation, PlantSimulation, ScenarioSettings
 
 TANK_MIN_LEVEL = 1e-2
 """Lower bound of every tank level (keeps sqrt differentiable in the NLP); it never binds, see the builders."""
+
+# ----------------------------------------------------------------------------- double tank
+DOUBLE_TANK_MIN_LEVEL = 1e-2
+"""Lower bound of both tank levels: keeps sqrt away from 0 in the NLP. It never binds: with inflow >= 1,
+x1' = inflow - sqrt(x1) > 0 whenever x1 < 1, so x1 >= 1 from x1(0) = 2; then x2' >= 1 - sqrt(x2) > 0
+whenever x2 < 1."""
+DOUBLE_TANK_REFERENCE = {"minlp_gekko_apopt": 4.767757}
+"""mintOC "Double Tank (GEKKO)": an MINLP solution by APOPT, orthogonal collocation on 202 nodes (a local
+solution on another discretisation, so only an upper bound of sorts for ours); no relaxed value published."""
+
+
+@builder(
+    "double_tank",
+    "mintOC double tank: inflow 1 or 2, track level 3, RK4 N = 100",
+    discretisation=Discretisation("rk4", 2),
+    plant=PlantSimulation("rk4", 10),
+)
+def double_tank(
+    n_intervals: int = 100,
+    max_switches: int | None = None,
+    horizon_s: float = 10.0,
+    k1: float = 2.0,
+    k2: float = 3.0,
+) -> Problem:
+    """The double tank (mintOC "Double Tank"): an upper tank fed at rate 1 or 2 drains into a lower
+    tank whose level should track k2 = 3:
+
+        x1' = 1 + w - sqrt(x1),    x2' = sqrt(x1) - sqrt(x2),    w in {0, 1},   x(0) = (2, 2),
+        minimise  int_0^10 k1 (x2 - k2)^2 dt,  k1 = 2, k2 = 3.
+
+    Outer convexification: modes ``low`` (inflow 1, field 0) and ``high`` (field (1, 0)); the rest is
+    drift. Both levels are bounded below by DOUBLE_TANK_MIN_LEVEL, which never binds (see there).
+    Reference values: mintOC publishes none for this variant; its GEKKO page reports an MINLP
+    solution by APOPT of 4.767757 on another discretisation. Ours (relaxed 4.731315 on N = 100 with
+    RK4, 4.731306 on N = 400) are checked in the tests by SciPy ``solve_ivp`` on the rounded plan
+    and by the Euler/RK4 convergence of the relaxed value.
+    """
+    x = ca.SX.sym("x", 2)
+    w = ca.SX.sym("w", 2)
+    t = ca.SX.sym("t")
+    drift = ca.vertcat(1 - ca.sqrt(x[0]), ca.sqrt(x[0]) - ca.sqrt(x[1]))
+    return Problem(
+        name="double_tank",
+        scenario="double_tank",
+        x=x,
+        w=w,
+        t=t,
+        drift=drift,
+        mode_dynamics=[ca.SX.zeros(2), ca.vertcat(1, 0)],
+        mode_groups=[ModeGroup("inflow", ("low", "high"), ("inflow 1", "inflow 2"))],
+        state_names=["upper_level", "lower_level"],
+        x0=[2.0, 2.0],
+        x_lb=DOUBLE_TANK_MIN_LEVEL,
+        horizon_s=horizon_s,
+        n_intervals=n_intervals,
+        settings=ScenarioSettings(t_final_s=horizon_s),
+        stage_cost=k1 * (x[1] - k2) ** 2,
+        max_switches=max_switches,
+        description="double tank (mintOC), inflow 1 or 2",
+        metadata={"reference": DOUBLE_TANK_REFERENCE},
+    )
+
 
 # ----------------------------------------------------------------------------- three tank multimode
 THREE_TANK_C = (1.0, 2.0, 0.8)

@@ -43,11 +43,11 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from .integrators import NumericCall
-from .nsb import composite_tasks, distance, motion_task, obstacle_task
-from .problem import Agent, ModeGroup, PathConstraint, Problem, ProblemError
-from .registry import builder, keyword_options
-from .settings import Discretisation, PlantSimulation, ScenarioSettings
+from ...integrators import NumericCall
+from ...nsb import composite_tasks, distance, motion_task, obstacle_task
+from ...problem import Agent, ModeGroup, PathConstraint, Problem, ProblemError
+from ...registry import builder, keyword_options
+from ...settings import Discretisation, PlantSimulation, ScenarioSettings
 
 PARAMS_PER_ROBOT = (
     "obstacle_x_m",

@@ -1,6 +1,6 @@
 """``nsb_crossing_<n>``: n robots crossing a field in lanes through seeded static and moving obstacles
 (the generator :func:`generate_crossing` and the problem :func:`build_crossing`); h = 2 per robot, or
-h = 3 with the inter-robot collision task. See :mod:`formulations.nsb_extended`."""
+h = 3 with the inter-robot collision task. See :mod:`formulations.library.nsb.extended`."""
 
 from __future__ import annotations
 
@@ -10,10 +10,13 @@ from dataclasses import dataclass, replace
 import casadi as ca
 import numpy as np
 
-from . import limits
-from .limits import check_count
-from .nsb import collision_task, composite_tasks, distance, motion_task, obstacle_task
-from .nsb_field import (
+from ... import limits
+from ...limits import check_count
+from ...nsb import collision_task, composite_tasks, distance, motion_task, obstacle_task
+from ...nsb_supervisor import FiniteStateSupervisor, Threat, threat_function
+from ...problem import Agent, ModeGroup, PathConstraint, Problem, ProblemError, RuleSupervisor
+from ...settings import Discretisation, PlantSimulation, ScenarioSettings
+from .field import (
     NEIGHBOUR_PARAMS,
     PREDICTORS,
     RULES,
@@ -29,11 +32,8 @@ from .nsb_field import (
     reference_run,
     with_overrides,
 )
-from .nsb_paper import MODE_NAMES as PAPER_MODE_NAMES
-from .nsb_paper import PARAMS_PER_ROBOT, Obstacle, logic_rule
-from .nsb_supervisor import FiniteStateSupervisor, Threat, threat_function
-from .problem import Agent, ModeGroup, PathConstraint, Problem, ProblemError, RuleSupervisor
-from .settings import Discretisation, PlantSimulation, ScenarioSettings
+from .paper import MODE_NAMES as PAPER_MODE_NAMES
+from .paper import PARAMS_PER_ROBOT, Obstacle, logic_rule
 
 # ----------------------------------------------------------------------------- crossing: generator
 

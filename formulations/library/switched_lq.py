@@ -26,10 +26,10 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from .errors import ProblemError
-from .problem import ModeGroup, Problem
-from .registry import builder
-from .settings import Discretisation, PlantSimulation, ScenarioSettings
+from ..errors import ProblemError
+from ..problem import ModeGroup, Problem
+from ..registry import builder
+from ..settings import Discretisation, PlantSimulation, ScenarioSettings
 
 __all__ = ["SwitchedLq", "draw", "switched_lq"]
 

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 import formulations
-from formulations import Discretisation, PlantSimulation, Problem, ProblemError, ScenarioSettings
+from formulations import Discretisation, PlantSimulation, Problem, ProblemError, ScenarioSettings, registry
 from formulations.library.mintoc.egerstedt import egerstedt
 from formulations.library.mintoc.fuller import fuller_soft
 from formulations.library.mintoc.lotka_volterra import EULER_SUBSTEPS, lotka_volterra
@@ -186,3 +186,14 @@ def test_a_builder_that_takes_an_option_itself_is_refused():
         @builder("probe", discretisation=Discretisation())
         def probe(n_intervals: int = 10, substeps: int = 1) -> Problem:
             raise AssertionError("not called")
+
+
+def test_a_forwarding_builder_takes_typed_options_from_a_spec():
+    # lotka_volterra_dwell forwards **options to lotka_volterra: its signature is that one's, so a
+    # spec's text values are converted (they reached the Discretisation as the text "10" before)
+    name, options = registry.parse("lotka_volterra_dwell[substeps=10,n_intervals=50,min_dwell_s=1.2]")
+    dwell = formulations.get(name).build(options)
+    assert dwell.settings.discretisation == Discretisation("euler", 10) and dwell.n_intervals == 50
+    assert dwell.mode_rules.min_up_s == 1.2 and dwell.max_switches is None  # the dwell default, not lotka_volterra's 2
+    with pytest.raises(ProblemError, match="bogus: unknown option of scenario lotka_volterra_dwell"):
+        formulations.build("lotka_volterra_dwell", bogus="1")

@@ -8,14 +8,12 @@ control chatters.
 
 from __future__ import annotations
 
-import inspect
-from typing import Any, cast
-
 import casadi as ca
 
 from ...problem import ModeGroup, PathConstraint, Problem
 from ...registry import builder
 from ...settings import Discretisation, PlantSimulation, ScenarioSettings
+from ..common import options_of
 
 FULLER_X_START = (0.01, 0.0)
 FULLER_X_TARGET = (0.01, 0.0)
@@ -90,15 +88,10 @@ def fuller(
 
 
 @builder("fuller", "mintOC Fuller's initial value problem: x(1) as a quadratic penalty, RK4 N = 100")
+@options_of(fuller, without=("soft",))
 def fuller_soft(**overrides) -> Problem:
     """Fuller's problem with the end state as a quadratic penalty (mintOC "Fuller's initial value problem")."""
     return fuller(**{"soft": True, **overrides})
-
-
-# a function takes attributes; the Callable that @builder returns declares none
-cast(Any, fuller_soft).__signature__ = inspect.signature(fuller).replace(
-    parameters=[p for p in inspect.signature(fuller).parameters.values() if p.name != "soft"]
-)
 
 
 FULLER_MULTIMODE_C1 = (-2.0, -0.5, -3.0, 0.0)

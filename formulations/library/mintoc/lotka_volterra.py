@@ -27,6 +27,7 @@ from ...mode_rules import ModeRules
 from ...problem import ModeGroup, Problem
 from ...registry import builder
 from ...settings import Discretisation, PlantSimulation, ScenarioSettings
+from ..common import options_of
 
 EULER_SUBSTEPS = 120
 """Explicit Euler steps per control interval: 12000 steps on [0, 12] for N = 100 (our reading of
@@ -162,6 +163,7 @@ an exact CIA."""
 
 
 @builder("lotka_volterra_dwell", "mintOC Lotka-Volterra fishing with 0.6 s minimum up and down times, Euler N = 100")
+@options_of(lotka_volterra, defaults={"max_switches": None})
 def lotka_volterra_dwell(min_dwell_s: float = LOTKA_VOLTERRA_DWELL_S, **options) -> Problem:
     """Lotka-Volterra fishing (:func:`lotka_volterra`, mintOC) with dwell-time
     constraints: each mode, once switched on, stays on at least ``min_dwell_s`` and, once off, stays
@@ -171,7 +173,7 @@ def lotka_volterra_dwell(min_dwell_s: float = LOTKA_VOLTERRA_DWELL_S, **options)
     1.4176 with 0.6 s (5 switches), 1.4434 with 1.2 s (3 switches). Other options: those of
     ``lotka_volterra``.
     """
-    problem = lotka_volterra(**{"max_switches": None, **options})
+    problem = lotka_volterra(**{"max_switches": None, **options})  # the default the signature shows
     return problem.with_changes(
         name="lotka_volterra_dwell",
         scenario="lotka_volterra_dwell",

@@ -7,7 +7,8 @@ import casadi as ca
 
 from ...problem import ModeGroup, PathConstraint, Problem
 from ...registry import builder
-from ...settings import Discretisation, PlantSimulation, ScenarioSettings
+from ...settings import Discretisation, PlantSimulation
+from .common import mintoc_problem, symbols
 
 EGERSTEDT_X1_MIN = 0.4
 EGERSTEDT_REFERENCE = {"relaxed": 0.9959}
@@ -41,20 +42,17 @@ def egerstedt(
     linear, so RK4 with 4 substeps per interval is accurate here (the tests compare costs, states
     and violations with SciPy's solve_ivp to 1e-6).
     """
-    x = ca.SX.sym("x", 2)
-    w = ca.SX.sym("w", 3)
-    t = ca.SX.sym("t")
+    x, w, t = symbols(2, 3)
     fields = [
         ca.vertcat(-x[0], x[0] + 2 * x[1]),
         ca.vertcat(x[0] + x[1], x[0] - 2 * x[1]),
         ca.vertcat(x[0] - x[1], x[0] + x[1]),
     ]
-    return Problem(
-        name="egerstedt",
-        scenario="egerstedt",
-        x=x,
-        w=w,
-        t=t,
+    return mintoc_problem(
+        "egerstedt",
+        x,
+        w,
+        t,
         mode_dynamics=fields,
         mode_groups=[
             ModeGroup(
@@ -67,10 +65,9 @@ def egerstedt(
         x0=[0.5, 0.5],
         horizon_s=1.0,
         n_intervals=n_intervals,
-        settings=ScenarioSettings(t_final_s=1.0),
         stage_cost=x[0] ** 2 + x[1] ** 2,
         path_constraints=[PathConstraint("x1_min", x[0] - x1_min)],
         max_switches=max_switches,
         description="Egerstedt standard problem (mintOC), x1 >= 0.4",
-        metadata={"reference": EGERSTEDT_REFERENCE},
+        reference=EGERSTEDT_REFERENCE,
     )

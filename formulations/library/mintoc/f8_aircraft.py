@@ -7,7 +7,8 @@ import casadi as ca
 
 from ...problem import ModeGroup, Problem
 from ...registry import builder
-from ...settings import Discretisation, PlantSimulation, ScenarioSettings
+from ...settings import Discretisation, PlantSimulation
+from .common import mintoc_problem, symbols
 
 F8_XI_RAD = 0.05236
 """Tail deflection angle of both modes, rad (3 degrees)."""
@@ -97,17 +98,14 @@ def f8_aircraft(
     - Explicit Euler is unusable here: on the three-switch control it diverges (x0 near -1, where
       the cubic terms make the dynamics unstable) for N <= 800 and is still 0.1 off at N = 1600. Use RK4.
     """
-    x = ca.SX.sym("x", 3)
-    w = ca.SX.sym("w", 2)
-    t = ca.SX.sym("t")
+    x, w, t = symbols(3, 2)
     drift = f8_rhs(x, 0.0)
     fields = [f8_rhs(x, -xi_rad) - drift, f8_rhs(x, xi_rad) - drift]
-    return Problem(
-        name="f8_aircraft",
-        scenario="f8_aircraft",
-        x=x,
-        w=w,
-        t=t,
+    return mintoc_problem(
+        "f8_aircraft",
+        x,
+        w,
+        t,
         drift=drift,
         mode_dynamics=fields,
         mode_groups=[
@@ -117,10 +115,9 @@ def f8_aircraft(
         x0=[0.4655, 0.0, 0.0],
         horizon_s=horizon_s,
         n_intervals=n_intervals,
-        settings=ScenarioSettings(t_final_s=horizon_s),
         stage_cost=ca.SX(0.0),
         terminal_cost=ca.sumsqr(x),
         max_switches=max_switches,
         description="F-8 aircraft (mintOC), fixed T = 3.78086 s, min ||x(T)||^2",
-        metadata={"reference": F8_REFERENCE},
+        reference=F8_REFERENCE,
     )

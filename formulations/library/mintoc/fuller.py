@@ -12,8 +12,9 @@ import casadi as ca
 
 from ...problem import ModeGroup, PathConstraint, Problem
 from ...registry import builder
-from ...settings import Discretisation, PlantSimulation, ScenarioSettings
+from ...settings import Discretisation, PlantSimulation
 from ..common import options_of
+from .common import mintoc_problem, symbols
 
 FULLER_X_START = (0.01, 0.0)
 FULLER_X_TARGET = (0.01, 0.0)
@@ -56,20 +57,18 @@ def fuller(
     (``sur[tol=1e-12]``, ``cia[tol=1e-12]``); ``bnb`` and ``bonmin`` have no such option and inherit
     the error in their node values and bounds.
     """
-    x = ca.SX.sym("x", 2)
-    w = ca.SX.sym("w", 2)
-    t = ca.SX.sym("t")
+    x, w, t = symbols(2, 2)
     target = ca.DM(FULLER_X_TARGET)
     deviation = x - target
     terminal_cost = terminal_weight * ca.sumsqr(deviation) if soft else 0.0
     terminal = [] if soft else [PathConstraint("x_final_equals_target", ca.vertcat(deviation, -deviation))]
     scenario = "fuller_soft" if soft else "fuller"
-    return Problem(
+    return mintoc_problem(
+        scenario,
+        x,
+        w,
+        t,
         name="fuller",
-        scenario=scenario,
-        x=x,
-        w=w,
-        t=t,
         drift=ca.vertcat(x[1], 0),
         mode_dynamics=[ca.vertcat(0, 1), ca.vertcat(0, -1)],
         mode_groups=[ModeGroup("acceleration", ("accelerate", "decelerate"), ("x1' = +1", "x1' = -1"))],
@@ -77,13 +76,12 @@ def fuller(
         x0=list(FULLER_X_START),
         horizon_s=1.0,
         n_intervals=n_intervals,
-        settings=ScenarioSettings(t_final_s=1.0),
         stage_cost=x[0] ** 2,
         terminal_cost=terminal_cost,
         terminal_constraints=terminal,
         max_switches=max_switches,
         description=f"Fuller's problem (mintOC), x(1) = (0.01, 0) {'as a quadratic penalty' if soft else 'hard'}",
-        metadata={"reference": FULLER_SOFT_REFERENCE if soft else FULLER_REFERENCE},
+        reference=FULLER_SOFT_REFERENCE if soft else FULLER_REFERENCE,
     )
 
 
@@ -123,17 +121,14 @@ def fuller_multimode(
     nearly exact. As in :func:`fuller`, the objective is below what Ipopt's
     default tol = 1e-8 resolves: solve the relaxed NLP to tol = 1e-12.
     """
-    x = ca.SX.sym("x", 2)
-    w = ca.SX.sym("w", 4)
-    t = ca.SX.sym("t")
+    x, w, t = symbols(2, 4)
     accelerations = [1.0 + c for c in FULLER_MULTIMODE_C1]
     names = ("a_minus_1", "a_plus_half", "a_minus_2", "a_plus_1")
-    return Problem(
-        name="fuller_multimode",
-        scenario="fuller_multimode",
-        x=x,
-        w=w,
-        t=t,
+    return mintoc_problem(
+        "fuller_multimode",
+        x,
+        w,
+        t,
         drift=ca.vertcat(x[1], 0),
         mode_dynamics=[ca.vertcat(0, a) for a in accelerations],
         mode_groups=[ModeGroup("acceleration", names, tuple(f"x1' = {a:+g}" for a in accelerations))],
@@ -141,10 +136,9 @@ def fuller_multimode(
         x0=list(FULLER_X_START),
         horizon_s=1.0,
         n_intervals=n_intervals,
-        settings=ScenarioSettings(t_final_s=1.0),
         stage_cost=x[0] ** 2,
         terminal_cost=ca.sumsqr(x - ca.DM(FULLER_X_TARGET)),
         max_switches=max_switches,
         description="Fuller's initial value problem with four acceleration modes (mintOC)",
-        metadata={"reference": FULLER_MULTIMODE_REFERENCE},
+        reference=FULLER_MULTIMODE_REFERENCE,
     )

@@ -26,8 +26,9 @@ import casadi as ca
 from ...mode_rules import ModeRules
 from ...problem import ModeGroup, Problem
 from ...registry import builder
-from ...settings import Discretisation, PlantSimulation, ScenarioSettings
+from ...settings import Discretisation, PlantSimulation
 from ..common import options_of
+from .common import mintoc_problem, symbols
 
 EULER_SUBSTEPS = 120
 """Explicit Euler steps per control interval: 12000 steps on [0, 12] for N = 100 (our reading of
@@ -55,17 +56,14 @@ def lotka_volterra(
     max_switches: int | None = 2,
 ) -> Problem:
     """Lotka-Volterra fishing; ``max_switches`` is the switch limit the ``cia`` solver uses."""
-    x = ca.SX.sym("x", 2)
-    w = ca.SX.sym("w", 2)
-    t = ca.SX.sym("t")
+    x, w, t = symbols(2, 2)
     drift = ca.vertcat(x[0] - x[0] * x[1], -x[1] + x[0] * x[1])
     fishing = ca.vertcat(-c0 * x[0], -c1 * x[1])
-    return Problem(
-        name="lotka_volterra",
-        scenario="lotka_volterra",
-        x=x,
-        w=w,
-        t=t,
+    return mintoc_problem(
+        "lotka_volterra",
+        x,
+        w,
+        t,
         drift=drift,
         mode_dynamics=[ca.SX.zeros(2), fishing],
         mode_groups=[ModeGroup("fishing", ("no_fishing", "fishing"))],
@@ -74,11 +72,10 @@ def lotka_volterra(
         x_lb=0.0,
         horizon_s=horizon_s,
         n_intervals=n_intervals,
-        settings=ScenarioSettings(t_final_s=horizon_s),
         stage_cost=(x[0] - 1) ** 2 + (x[1] - 1) ** 2,
         max_switches=max_switches,
         description="Lotka-Volterra fishing (mintOC)",
-        metadata={"reference": LOTKA_VOLTERRA_REFERENCE},
+        reference=LOTKA_VOLTERRA_REFERENCE,
     )
 
 
@@ -114,17 +111,14 @@ def lotka_volterra_multimode(
     interval (12000 in all) 1.831345. So NLP and plant use RK4; ``max_switches`` is the ``cia``
     limit (None: unconstrained CIA, as for the published value).
     """
-    x = ca.SX.sym("x", 2)
-    w = ca.SX.sym("w", 3)
-    t = ca.SX.sym("t")
+    x, w, t = symbols(2, 3)
     drift = ca.vertcat(x[0] - x[0] * x[1], -x[1] + x[0] * x[1])
     fields = [ca.vertcat(-c0 * x[0], -c1 * x[1]) for c0, c1 in LOTKA_VOLTERRA_MULTIMODE_OPTIONS]
-    return Problem(
-        name="lotka_volterra_multimode",
-        scenario="lotka_volterra_multimode",
-        x=x,
-        w=w,
-        t=t,
+    return mintoc_problem(
+        "lotka_volterra_multimode",
+        x,
+        w,
+        t,
         drift=drift,
         mode_dynamics=fields,
         mode_groups=[
@@ -139,11 +133,10 @@ def lotka_volterra_multimode(
         x_lb=0.0,
         horizon_s=horizon_s,
         n_intervals=n_intervals,
-        settings=ScenarioSettings(t_final_s=horizon_s),
         stage_cost=(x[0] - 1) ** 2 + (x[1] - 1) ** 2,
         max_switches=max_switches,
         description="Lotka-Volterra fishing with three fishing options (mintOC)",
-        metadata={"reference": LOTKA_VOLTERRA_MULTIMODE_REFERENCE},
+        reference=LOTKA_VOLTERRA_MULTIMODE_REFERENCE,
     )
 
 

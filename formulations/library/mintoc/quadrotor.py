@@ -8,7 +8,8 @@ import numpy as np
 
 from ...problem import ModeGroup, Problem
 from ...registry import builder
-from ...settings import Discretisation, PlantSimulation, ScenarioSettings
+from ...settings import Discretisation, PlantSimulation
+from .common import mintoc_problem, symbols
 
 QUADROTOR_G_MPS2, QUADROTOR_MASS_KG, QUADROTOR_ARM_M, QUADROTOR_INERTIA_KGM2 = 9.8, 1.3, 0.305, 0.0605
 """(g, M, L, I) of mintOC's "Quadrotor helicopter control problem"."""
@@ -44,23 +45,20 @@ def quadrotor(
     to Vasudevan et al.'s embedding solution) and no discretisation: ours are N = 60 intervals, RK4 with
     two steps per interval in the NLP, ten in the plant; the tests re-simulate the plans with SciPy.
     """
-    x = ca.SX.sym("x", 6)
-    w = ca.SX.sym("w", 3)
+    x, w, t = symbols(6, 3)
     u = ca.SX.sym("u")
-    t = ca.SX.sym("t")
     g, mass, arm, inertia = QUADROTOR_G_MPS2, QUADROTOR_MASS_KG, QUADROTOR_ARM_M, QUADROTOR_INERTIA_KGM2
     zero = ca.SX(0)
     drift = ca.vertcat(x[1], g * ca.sin(x[4]), x[3], g * ca.cos(x[4]) - g, x[5], 0)
     thrust = ca.vertcat(zero, u * ca.sin(x[4]) / mass, zero, u * ca.cos(x[4]) / mass, zero, zero)
     torque = ca.vertcat(zero, zero, zero, zero, zero, arm * u / inertia)
     target_x1, target_x3 = QUADROTOR_TARGET
-    return Problem(
-        name="quadrotor",
-        scenario="quadrotor",
-        x=x,
-        w=w,
+    return mintoc_problem(
+        "quadrotor",
+        x,
+        w,
+        t,
         u=u,
-        t=t,
         drift=drift,
         mode_dynamics=[thrust, -torque, torque],
         mode_groups=[ModeGroup("rotor", ("thrust", "roll_negative", "roll_positive"))],
@@ -73,10 +71,9 @@ def quadrotor(
         u_init=0.0,
         horizon_s=horizon_s,
         n_intervals=n_intervals,
-        settings=ScenarioSettings(t_final_s=horizon_s),
         stage_cost=5 * u**2,
         terminal_cost=5 * (x[0] - target_x1) ** 2 + 5 * (x[2] - target_x3) ** 2 + ca.sin(x[4] / 2) ** 2,
         max_switches=max_switches,
         description="planar quadrotor: thrust or roll torque times a continuous rotor command (mintOC)",
-        metadata={"reference": {"published": "none (Vasudevan et al.'s embedding solution, no value on the page)"}},
+        reference={"published": "none (Vasudevan et al.'s embedding solution, no value on the page)"},
     )

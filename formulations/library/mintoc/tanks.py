@@ -19,7 +19,8 @@ import casadi as ca
 
 from ...problem import ModeGroup, Problem
 from ...registry import builder
-from ...settings import Discretisation, PlantSimulation, ScenarioSettings
+from ...settings import Discretisation, PlantSimulation
+from .common import mintoc_problem, symbols
 
 TANK_MIN_LEVEL = 1e-2
 """Lower bound of every tank level (keeps sqrt differentiable in the NLP); it never binds, see the builders."""
@@ -60,16 +61,13 @@ def double_tank(
     RK4, 4.731306 on N = 400) are checked in the tests by SciPy ``solve_ivp`` on the rounded plan
     and by the Euler/RK4 convergence of the relaxed value.
     """
-    x = ca.SX.sym("x", 2)
-    w = ca.SX.sym("w", 2)
-    t = ca.SX.sym("t")
+    x, w, t = symbols(2, 2)
     drift = ca.vertcat(1 - ca.sqrt(x[0]), ca.sqrt(x[0]) - ca.sqrt(x[1]))
-    return Problem(
-        name="double_tank",
-        scenario="double_tank",
-        x=x,
-        w=w,
-        t=t,
+    return mintoc_problem(
+        "double_tank",
+        x,
+        w,
+        t,
         drift=drift,
         mode_dynamics=[ca.SX.zeros(2), ca.vertcat(1, 0)],
         mode_groups=[ModeGroup("inflow", ("low", "high"), ("inflow 1", "inflow 2"))],
@@ -78,11 +76,10 @@ def double_tank(
         x_lb=DOUBLE_TANK_MIN_LEVEL,
         horizon_s=horizon_s,
         n_intervals=n_intervals,
-        settings=ScenarioSettings(t_final_s=horizon_s),
         stage_cost=k1 * (x[1] - k2) ** 2,
         max_switches=max_switches,
         description="double tank (mintOC), inflow 1 or 2",
-        metadata={"reference": DOUBLE_TANK_REFERENCE},
+        reference=DOUBLE_TANK_REFERENCE,
     )
 
 
@@ -137,18 +134,15 @@ def three_tank_multimode(
     """
     c1, c2, c3 = THREE_TANK_C
     k1, k2, k3, k4 = THREE_TANK_K
-    x = ca.SX.sym("x", 3)
-    w = ca.SX.sym("w", 3)
-    t = ca.SX.sym("t")
+    x, w, t = symbols(3, 3)
     drift = ca.vertcat(-ca.sqrt(x[0]), ca.sqrt(x[0]) - ca.sqrt(x[1]), ca.sqrt(x[1]) - ca.sqrt(x[2]))
     bypass = ca.sqrt(c3 * x[0])
     fields = [ca.SX([c1, 0, 0]), ca.SX([c2, 0, 0]), ca.vertcat(-bypass, 0, bypass)]
-    return Problem(
-        name="three_tank_multimode",
-        scenario="three_tank_multimode",
-        x=x,
-        w=w,
-        t=t,
+    return mintoc_problem(
+        "three_tank_multimode",
+        x,
+        w,
+        t,
         drift=drift,
         mode_dynamics=fields,
         mode_groups=[
@@ -163,11 +157,10 @@ def three_tank_multimode(
         x_lb=TANK_MIN_LEVEL,
         horizon_s=horizon_s,
         n_intervals=n_intervals,
-        settings=ScenarioSettings(t_final_s=horizon_s),
         stage_cost=k1 * (x[1] - k2) ** 2 + k3 * (x[2] - k4) ** 2,
         max_switches=max_switches,
         description="three tanks in series (mintOC), two pumps or a bypass",
-        metadata={"reference": THREE_TANK_REFERENCE},
+        reference=THREE_TANK_REFERENCE,
     )
 
 
@@ -215,16 +208,13 @@ def double_tank_multimode(
     TANK_MIN_LEVEL never binds: every inflow is >= 0.5, so x1' > 0 whenever x1 < 0.25, and x2' > 0
     whenever x2 < x1.
     """
-    x = ca.SX.sym("x", 2)
-    w = ca.SX.sym("w", 3)
-    t = ca.SX.sym("t")
+    x, w, t = symbols(2, 3)
     drift = ca.vertcat(-ca.sqrt(x[0]), ca.sqrt(x[0]) - ca.sqrt(x[1]))
-    return Problem(
-        name="double_tank_multimode",
-        scenario="double_tank_multimode",
-        x=x,
-        w=w,
-        t=t,
+    return mintoc_problem(
+        "double_tank_multimode",
+        x,
+        w,
+        t,
         drift=drift,
         mode_dynamics=[ca.vertcat(c, 0) for c in DOUBLE_TANK_MULTIMODE_C],
         mode_groups=[
@@ -239,9 +229,8 @@ def double_tank_multimode(
         x_lb=TANK_MIN_LEVEL,
         horizon_s=horizon_s,
         n_intervals=n_intervals,
-        settings=ScenarioSettings(t_final_s=horizon_s),
         stage_cost=k1 * (x[1] - k2) ** 2,
         max_switches=max_switches,
         description="double tank (mintOC) with three inflow rates",
-        metadata={"reference": DOUBLE_TANK_MULTIMODE_REFERENCE},
+        reference=DOUBLE_TANK_MULTIMODE_REFERENCE,
     )

@@ -10,7 +10,8 @@ import casadi as ca
 
 from ...problem import ModeGroup, Problem
 from ...registry import builder
-from ...settings import Discretisation, PlantSimulation, ScenarioSettings
+from ...settings import Discretisation, PlantSimulation
+from .common import mintoc_problem, symbols
 
 VAN_DER_POL_C = (-1.0, 0.75, -2.0)
 """Damping coefficients c_i of the three modes (mintOC "Van der Pol Oscillator (binary variant)")."""
@@ -49,16 +50,13 @@ def van_der_pol_binary(
     (which integrator over the n_t = 6000 points) is not stated, and the tests accept 0.5 %. NLP and
     plant use RK4, as the dynamics are smooth and an accurate model is what the plan is judged on.
     """
-    x = ca.SX.sym("x", 2)
-    w = ca.SX.sym("w", 3)
-    t = ca.SX.sym("t")
+    x, w, t = symbols(2, 3)
     damping = (1 - x[0] ** 2) * x[1]
-    return Problem(
-        name="van_der_pol_binary",
-        scenario="van_der_pol_binary",
-        x=x,
-        w=w,
-        t=t,
+    return mintoc_problem(
+        "van_der_pol_binary",
+        x,
+        w,
+        t,
         drift=ca.vertcat(x[1], -x[0]),
         mode_dynamics=[ca.vertcat(0, c * damping) for c in VAN_DER_POL_C],
         mode_groups=[
@@ -72,9 +70,8 @@ def van_der_pol_binary(
         x0=[1.0, 0.0],
         horizon_s=horizon_s,
         n_intervals=n_intervals,
-        settings=ScenarioSettings(t_final_s=horizon_s),
         stage_cost=x[0] ** 2 + x[1] ** 2,
         max_switches=max_switches,
         description="Van der Pol oscillator with three damping modes (mintOC binary variant)",
-        metadata={"reference": VAN_DER_POL_REFERENCE},
+        reference=VAN_DER_POL_REFERENCE,
     )

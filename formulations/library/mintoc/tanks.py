@@ -1,12 +1,13 @@
-"""Multimode tank problems of the mintOC library (https://mintoc.de): inflows chosen from several pumps.
+"""Tank problems of the mintOC library (https://mintoc.de): tanks in series, inflows chosen from pumps.
 
 Scenarios (``formulations.build(name)``), one builder each, with equations, sources and reference
 values in its docstring and in ``Problem.metadata["reference"]``:
 
+- ``double_tank``: inflow 1 or 2 into two tanks in series, tracking level 3;
 - ``three_tank_multimode``: three tanks in series, two inflows into the first or a bypass to the third;
 - ``double_tank_multimode``: the double tank with three inflow rates (1, 0.5 or 2) in one SOS1 group.
 
-Both are in outer convexification: the outflows through the tanks' orifices are drift, each mode adds
+All are in outer convexification: the outflows through the tanks' orifices are drift, each mode adds
 its inflow field, the modes form one SOS1 group. ``max_switches`` is the switch limit of the ``cia``
 solver (None: unconstrained CIA, as mintOC's CIA values). Levels are bounded below by TANK_MIN_LEVEL
 to keep sqrt away from 0 in the NLP; it does not bind on these problems (see each builder).
@@ -16,12 +17,71 @@ from __future__ import annotations
 
 import casadi as ca
 
-from .problem import ModeGroup, Problem
-from .registry import builder
-from .settings import Discretisation, PlantSimulation, ScenarioSettings
+from ...problem import ModeGroup, Problem
+from ...registry import builder
+from ...settings import Discretisation, PlantSimulation
+from .common import mintoc_problem, symbols
 
 TANK_MIN_LEVEL = 1e-2
 """Lower bound of every tank level (keeps sqrt differentiable in the NLP); it never binds, see the builders."""
+
+# ----------------------------------------------------------------------------- double tank
+DOUBLE_TANK_MIN_LEVEL = 1e-2
+"""Lower bound of both tank levels: keeps sqrt away from 0 in the NLP. It never binds: with inflow >= 1,
+x1' = inflow - sqrt(x1) > 0 whenever x1 < 1, so x1 >= 1 from x1(0) = 2; then x2' >= 1 - sqrt(x2) > 0
+whenever x2 < 1."""
+DOUBLE_TANK_REFERENCE = {"minlp_gekko_apopt": 4.767757}
+"""mintOC "Double Tank (GEKKO)": an MINLP solution by APOPT, orthogonal collocation on 202 nodes (a local
+solution on another discretisation, so only an upper bound of sorts for ours); no relaxed value published."""
+
+
+@builder(
+    "double_tank",
+    "mintOC double tank: inflow 1 or 2, track level 3, RK4 N = 100",
+    discretisation=Discretisation("rk4", 2),
+    plant=PlantSimulation("rk4", 10),
+)
+def double_tank(
+    n_intervals: int = 100,
+    max_switches: int | None = None,
+    horizon_s: float = 10.0,
+    k1: float = 2.0,
+    k2: float = 3.0,
+) -> Problem:
+    """The double tank (mintOC "Double Tank"): an upper tank fed at rate 1 or 2 drains into a lower
+    tank whose level should track k2 = 3:
+
+        x1' = 1 + w - sqrt(x1),    x2' = sqrt(x1) - sqrt(x2),    w in {0, 1},   x(0) = (2, 2),
+        minimise  int_0^10 k1 (x2 - k2)^2 dt,  k1 = 2, k2 = 3.
+
+    Outer convexification: modes ``low`` (inflow 1, field 0) and ``high`` (field (1, 0)); the rest is
+    drift. Both levels are bounded below by DOUBLE_TANK_MIN_LEVEL, which never binds (see there).
+    Reference values: mintOC publishes none for this variant; its GEKKO page reports an MINLP
+    solution by APOPT of 4.767757 on another discretisation. Ours (relaxed 4.731315 on N = 100 with
+    RK4, 4.731306 on N = 400) are checked in the tests by SciPy ``solve_ivp`` on the rounded plan
+    and by the Euler/RK4 convergence of the relaxed value.
+    """
+    x, w, t = symbols(2, 2)
+    drift = ca.vertcat(1 - ca.sqrt(x[0]), ca.sqrt(x[0]) - ca.sqrt(x[1]))
+    return mintoc_problem(
+        "double_tank",
+        x,
+        w,
+        t,
+        drift=drift,
+        mode_dynamics=[ca.SX.zeros(2), ca.vertcat(1, 0)],
+        mode_groups=[ModeGroup("inflow", ("low", "high"), ("inflow 1", "inflow 2"))],
+        state_names=["upper_level", "lower_level"],
+        x0=[2.0, 2.0],
+        x_lb=DOUBLE_TANK_MIN_LEVEL,
+        horizon_s=horizon_s,
+        n_intervals=n_intervals,
+        stage_cost=k1 * (x[1] - k2) ** 2,
+        max_switches=max_switches,
+        description="double tank (mintOC), inflow 1 or 2",
+        reference=DOUBLE_TANK_REFERENCE,
+    )
+
 
 # ----------------------------------------------------------------------------- three tank multimode
 THREE_TANK_C = (1.0, 2.0, 0.8)
@@ -74,18 +134,15 @@ def three_tank_multimode(
     """
     c1, c2, c3 = THREE_TANK_C
     k1, k2, k3, k4 = THREE_TANK_K
-    x = ca.SX.sym("x", 3)
-    w = ca.SX.sym("w", 3)
-    t = ca.SX.sym("t")
+    x, w, t = symbols(3, 3)
     drift = ca.vertcat(-ca.sqrt(x[0]), ca.sqrt(x[0]) - ca.sqrt(x[1]), ca.sqrt(x[1]) - ca.sqrt(x[2]))
     bypass = ca.sqrt(c3 * x[0])
     fields = [ca.SX([c1, 0, 0]), ca.SX([c2, 0, 0]), ca.vertcat(-bypass, 0, bypass)]
-    return Problem(
-        name="three_tank_multimode",
-        scenario="three_tank_multimode",
-        x=x,
-        w=w,
-        t=t,
+    return mintoc_problem(
+        "three_tank_multimode",
+        x,
+        w,
+        t,
         drift=drift,
         mode_dynamics=fields,
         mode_groups=[
@@ -100,11 +157,10 @@ def three_tank_multimode(
         x_lb=TANK_MIN_LEVEL,
         horizon_s=horizon_s,
         n_intervals=n_intervals,
-        settings=ScenarioSettings(t_final_s=horizon_s),
         stage_cost=k1 * (x[1] - k2) ** 2 + k3 * (x[2] - k4) ** 2,
         max_switches=max_switches,
         description="three tanks in series (mintOC), two pumps or a bypass",
-        metadata={"reference": THREE_TANK_REFERENCE},
+        reference=THREE_TANK_REFERENCE,
     )
 
 
@@ -152,16 +208,13 @@ def double_tank_multimode(
     TANK_MIN_LEVEL never binds: every inflow is >= 0.5, so x1' > 0 whenever x1 < 0.25, and x2' > 0
     whenever x2 < x1.
     """
-    x = ca.SX.sym("x", 2)
-    w = ca.SX.sym("w", 3)
-    t = ca.SX.sym("t")
+    x, w, t = symbols(2, 3)
     drift = ca.vertcat(-ca.sqrt(x[0]), ca.sqrt(x[0]) - ca.sqrt(x[1]))
-    return Problem(
-        name="double_tank_multimode",
-        scenario="double_tank_multimode",
-        x=x,
-        w=w,
-        t=t,
+    return mintoc_problem(
+        "double_tank_multimode",
+        x,
+        w,
+        t,
         drift=drift,
         mode_dynamics=[ca.vertcat(c, 0) for c in DOUBLE_TANK_MULTIMODE_C],
         mode_groups=[
@@ -176,9 +229,8 @@ def double_tank_multimode(
         x_lb=TANK_MIN_LEVEL,
         horizon_s=horizon_s,
         n_intervals=n_intervals,
-        settings=ScenarioSettings(t_final_s=horizon_s),
         stage_cost=k1 * (x[1] - k2) ** 2,
         max_switches=max_switches,
         description="double tank (mintOC) with three inflow rates",
-        metadata={"reference": DOUBLE_TANK_MULTIMODE_REFERENCE},
+        reference=DOUBLE_TANK_MULTIMODE_REFERENCE,
     )

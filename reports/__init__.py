@@ -18,6 +18,7 @@ runs in a distribution figure (``reports.many_runs``).
 
 from __future__ import annotations
 
+import functools
 import os
 from dataclasses import dataclass
 from pathlib import Path
@@ -119,7 +120,7 @@ def _section_blocks(
             "Distribution over the runs",
             "Per configuration: box 25-75 %, whiskers 5-95 %, one dot per run (cost, switches and violation "
             "of ok runs, step time of all).",
-            lambda rows=rows: many_runs.distribution_figure(rows),
+            functools.partial(many_runs.distribution_figure, rows),
         )
         blocks = [spread, *blocks]
     return blocks, notes, info
@@ -136,21 +137,20 @@ def sections(
     if scenarios is None:
         scenarios = run_metadata(directory, results).scenarios
     results = _fill_problem(results)
-    for k, ((problem, scenario, mode), rows) in enumerate(
-        results.groupby(["problem", "scenario_label", "mode"], sort=False, dropna=False)
-    ):
+    for k, (key, rows) in enumerate(results.groupby(["problem", "scenario_label", "mode"], sort=False, dropna=False)):
+        problem, scenario, mode = (str(part) for part in key)
         anchor = f"section-{k + 1}"
         with exporting(None if export is None else export / "figures", anchor):
-            blocks, notes, info = _section_blocks(rows, directory, str(problem), str(mode), scenarios.get(scenario))
+            blocks, notes, info = _section_blocks(rows, directory, problem, mode, scenarios.get(scenario))
         table = summary_table(rows)
         if export is not None:
             write_table(table, export / "tables" / f"{anchor}-{slug(problem)}-{slug(scenario)}-{slug(mode)}")
         out.append(
             Section(
                 anchor,
-                str(problem),
-                str(scenario),
-                str(mode),
+                problem,
+                scenario,
+                mode,
                 info.description,
                 table,
                 blocks,

@@ -27,7 +27,7 @@ from benchmark.folder_files import CorruptResults, check_file, odd_entry, open_f
 from benchmark.inputs import MAX_FILE_BYTES
 from benchmark.storage import atomic_write_text, sweep_temporary_files
 
-__all__ = ["EXPORT_FOLDERS", "JOURNAL", "MANIFEST", "Exports", "check_exports", "write_export"]
+__all__ = ["EXPORT_FOLDERS", "JOURNAL", "MANIFEST", "Exports", "check_exports", "write_export", "write_export_text"]
 
 EXPORT_FOLDERS = {"figures": (".svg", ".pdf"), "tables": (".csv", ".tex")}
 """The folders a render writes beside the page, and the kinds of file it writes there."""
@@ -161,3 +161,12 @@ def write_export(path: Path, write: Callable[[str], None]) -> None:
         session.write(path, write)
     else:
         write_atomic(path, write)
+
+
+def write_export_text(path: Path, text: str) -> None:
+    """Write a text file (an SVG, a table) as :func:`write_export` does, UTF-8 encoded."""
+
+    def write(tmp: str) -> None:
+        Path(tmp).write_text(text, encoding="utf-8")
+
+    write_export(path, write)

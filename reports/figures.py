@@ -10,6 +10,7 @@ import inspect
 import math
 
 import numpy as np
+from matplotlib.artist import Artist
 from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
 
@@ -38,9 +39,9 @@ def step_time_figure(runs: list[Run]) -> str:
     step: box 25-75 %, whiskers 5-95 %, dots beyond, diamond the mean."""
     data, names, colors = [], [], []
     for run in _has_frame(runs):
-        if "step_ms" not in run.frame:
+        if "step_ms" not in run.trajectory:
             continue
-        ms = run.frame["step_ms"].to_numpy(float)
+        ms = run.trajectory["step_ms"].to_numpy(float)
         ms = ms[np.isfinite(ms) & (ms > 0)]
         if len(ms) > 1:
             data.append(ms)
@@ -89,19 +90,19 @@ def step_time_figure(runs: list[Run]) -> str:
 @styled
 def states_figure(runs: list[Run]) -> str:
     """Each state over time, one panel per state and one line per run."""
-    runs = [r for r in _has_frame(runs) if state_columns(r.frame)]
+    runs = [r for r in _has_frame(runs) if state_columns(r.trajectory)]
     if not runs:
         return ""
-    states = state_columns(runs[0].frame)[:MAX_STATE_PANELS]
+    states = state_columns(runs[0].trajectory)[:MAX_STATE_PANELS]
     n_cols = min(3, len(states))
     n_rows = math.ceil(len(states) / n_cols)
     fig, axes = new_figure(n_rows, n_cols, height_in=2.8 * n_rows + 0.5, sharex=True)
     styles = ("-", "--", ":", "-.")
     for ax, state in zip(axes.flat, states):
         for k, run in enumerate(runs):
-            if state not in run.frame:
+            if state not in run.trajectory:
                 continue
-            t, y = run.frame["t_s"].to_numpy(float), run.frame[state].to_numpy(float)
+            t, y = run.trajectory["t_s"].to_numpy(float), run.trajectory[state].to_numpy(float)
             keep = decimate(y)
             ax.plot(t[keep], y[keep], styles[k % 4], color=run.color, label=run.legend)
         ax.set_title(label(state))
@@ -131,7 +132,7 @@ def modes_over_relaxed_figure(runs: list[Run]) -> str:
     step line (closed loop: the first interval of each solve)."""
     panels = []
     for run in _has_frame(runs):
-        for group in mode_groups(run.frame)[:MAX_GROUP_PANELS]:
+        for group in mode_groups(run.trajectory)[:MAX_GROUP_PANELS]:
             panels.append((run, group))
     if not panels:
         return ""
@@ -141,13 +142,13 @@ def modes_over_relaxed_figure(runs: list[Run]) -> str:
     )
     relaxed_drawn = False
     for ax, (run, group) in zip(axes[:, 0], panels):
-        t = run.frame["t_s"].to_numpy(float)
+        t = run.trajectory["t_s"].to_numpy(float)
         for j, mode in enumerate(group.modes):
-            if group.w(mode) in run.frame:
-                spans = active_spans(t, run.frame[group.w(mode)].to_numpy(float))
+            if group.w(mode) in run.trajectory:
+                spans = active_spans(t, run.trajectory[group.w(mode)].to_numpy(float))
                 ax.broken_barh(spans, (j - 0.4, 0.8), color=run.color, alpha=0.45, lw=0)
-            if group.w_rel(mode) in run.frame:
-                w_rel = run.frame[group.w_rel(mode)].to_numpy(float)
+            if group.w_rel(mode) in run.trajectory:
+                w_rel = run.trajectory[group.w_rel(mode)].to_numpy(float)
                 if np.isfinite(w_rel).any():
                     keep = changes(w_rel)
                     ax.step(t[keep], j - 0.4 + 0.8 * w_rel[keep], where="post", color="k", lw=1.0)
@@ -157,7 +158,7 @@ def modes_over_relaxed_figure(runs: list[Run]) -> str:
         ax.set_title(label(f"{run.name}: group {group.name}"), loc="left")
         ax.grid(axis="y", visible=False)
     axes[-1, 0].set_xlabel("t (s)")
-    handles = [Patch(color="0.5", alpha=0.45, label="binary mode active (applied plan)")]
+    handles: list[Artist] = [Patch(color="0.5", alpha=0.45, label="binary mode active (applied plan)")]
     if relaxed_drawn:
         handles.append(Line2D([], [], color="k", lw=1.0, label="relaxed w of the mode (0 at lane bottom, 1 at top)"))
     fig.legend(handles=handles, loc="lower center", ncol=2, frameon=False)

@@ -46,7 +46,7 @@ def representatives(rows: pd.DataFrame) -> tuple[pd.DataFrame, str]:
             chosen += [cost.idxmin(), cost.idxmax()]
         else:
             chosen.append(runs.index[0])
-    picked = rows.loc[sorted(set(chosen), key=rows.index.get_loc)]
+    picked = rows[rows.index.isin(set(chosen))]  # in row order
     note = (
         f"{len(rows)} runs: the trajectory figures show each configuration's best and worst run by cost "
         f"({len(picked)} runs); every run is in the table and in the distribution figure."

@@ -36,7 +36,12 @@ ENCOUNTER_PAD_S = 0.75
 
 
 def _with_frames(runs: list[Run]) -> list[Run]:
-    return [r for r in runs if r.frame is not None and robots(r.frame)]
+    return [r for r in runs if r.frame is not None and robots(r.trajectory)]
+
+
+def _xy(point: np.ndarray) -> tuple[float, float]:
+    """A point (x, y) as matplotlib's patches take it."""
+    return float(point[0]), float(point[1])
 
 
 def _robot_color(i: int) -> str:
@@ -46,7 +51,7 @@ def _robot_color(i: int) -> str:
 def _distance(run: Run, index: int, names: list[str], info: ScenarioInfo) -> np.ndarray | None:
     """Distance of robot ``index`` to its nearest obstacle at each sample (m): the stored
     ``distance`` output, else computed from the scenario's obstacles."""
-    frame = run.frame
+    frame = run.trajectory
     values = per_robot(frame, "distance", index, len(names))
     if values is None and info.obstacles:
         p, t = positions(frame, names[index]), frame["t_s"].to_numpy(float)
@@ -58,7 +63,7 @@ def _distance(run: Run, index: int, names: list[str], info: ScenarioInfo) -> np.
 
 def _tracking_error(run: Run, index: int, names: list[str], info: ScenarioInfo) -> np.ndarray | None:
     """||rho_d(t) - p(t)|| of robot ``index`` (m): the stored output, else from the references."""
-    frame = run.frame
+    frame = run.trajectory
     values = per_robot(frame, "tracking_error", index, len(names))
     if values is None and info.reference is not None:
         t = frame["t_s"].to_numpy(float)
@@ -76,7 +81,7 @@ def shown_robots(runs: list[Run], info: ScenarioInfo, limit: int = MAX_ROBOT_PAN
     runs = _with_frames(runs)
     if not runs:
         return [], 0
-    names = robots(runs[0].frame)
+    names = robots(runs[0].trajectory)
     if len(names) <= limit:
         return list(range(len(names))), len(names)
     closest = []
@@ -99,10 +104,10 @@ def time_window(runs: list[Run], index: int, info: ScenarioInfo) -> tuple[float,
     whole run is shown)."""
     spans, t_min, t_max = [], math.inf, -math.inf
     for run in _with_frames(runs):
-        names = robots(run.frame)
+        names = robots(run.trajectory)
         if index >= len(names):
             continue
-        t = run.frame["t_s"].to_numpy(float)
+        t = run.trajectory["t_s"].to_numpy(float)
         t_min, t_max = min(t_min, t[0]), max(t_max, t[-1])
         d = _distance(run, index, names, info)
         if d is not None and (d <= near_radius_m(info)).any():
@@ -124,9 +129,9 @@ def _grid(n: int, n_cols: int = 3) -> tuple[int, int]:
 
 def _closest_approach(obstacle: ObstacleInfo, run: Run) -> tuple[float, np.ndarray, np.ndarray]:
     """When and where a moving obstacle comes closest to any robot of the run, and where that robot is."""
-    t = run.frame["t_s"].to_numpy(float)
+    t = run.trajectory["t_s"].to_numpy(float)
     trace = obstacle.at(t)
-    paths = [positions(run.frame, n) for n in robots(run.frame)]
+    paths = [positions(run.trajectory, n) for n in robots(run.trajectory)]
     dist = np.array([np.linalg.norm(p - trace, axis=1) for p in paths])
     r, k = np.unravel_index(int(np.nanargmin(dist)), dist.shape)
     return float(t[k]), trace[k], paths[r][k]
@@ -155,7 +160,7 @@ def _draw_obstacles(ax, info: ScenarioInfo, t: np.ndarray, run: Run) -> None:
             centre = np.asarray(obstacle.position_m, float)
         ax.plot(*centre, "o", color="k", ms=5)
         if d is not None:
-            ax.add_patch(Circle(centre, d, fill=False, ls="--", lw=1.0, color="k"))
+            ax.add_patch(Circle(_xy(centre), d, fill=False, ls="--", lw=1.0, color="k"))
 
 
 @styled
@@ -166,9 +171,9 @@ def paths_figure(runs: list[Run], info: ScenarioInfo) -> str:
         return ""
     n_cols = min(len(runs), 3)
     n_rows = math.ceil(len(runs) / n_cols)
-    names = robots(runs[0].frame)
+    names = robots(runs[0].trajectory)
     many = len(names) > MAX_LEGEND_ROBOTS
-    extent = [positions(r.frame, n) for r in runs for n in robots(r.frame)]
+    extent = [positions(r.trajectory, n) for r in runs for n in robots(r.trajectory)]
     extent += [np.asarray([o.position_m]) for o in info.obstacles if not o.moving]
     extent += [_closest_approach(o, r)[1][None, :] for o in info.obstacles if o.moving for r in runs]
     x_lim, y_lim = _limits(np.vstack(extent), info.safe_distance_m or 0.0)
@@ -176,7 +181,7 @@ def paths_figure(runs: list[Run], info: ScenarioInfo) -> str:
     panel_in = (FIGURE_WIDTH_IN - 0.8) / n_cols
     fig, axes = new_figure(n_rows, n_cols, height_in=(panel_in * aspect + 0.5) * n_rows + 0.9, sharex=True, sharey=True)
     for ax, run in zip(axes.flat, runs):
-        frame = run.frame
+        frame = run.trajectory
         t = frame["t_s"].to_numpy(float)
         run_names = robots(frame)
         reference = None
@@ -197,8 +202,10 @@ def paths_figure(runs: list[Run], info: ScenarioInfo) -> str:
         else:
             _draw_measured_obstacles(ax, frame)
         switches = run.row.get("switches")
-        known = isinstance(switches, (int, float, np.number)) and np.isfinite(switches)
-        ax.set_title(label(f"{run.name}: {int(switches)} switches") if known else run.legend)
+        if isinstance(switches, (int, float, np.number)) and np.isfinite(switches):
+            ax.set_title(label(f"{run.name}: {int(switches)} switches"))
+        else:
+            ax.set_title(run.legend)
         ax.set_aspect("equal", adjustable="box")
     for ax in axes.flat[len(runs) :]:
         ax.set_visible(False)
@@ -281,7 +288,7 @@ def per_robot_figure(runs: list[Run], info: ScenarioInfo, series: Series) -> str
     getter = _distance if series is DISTANCE else _tracking_error
     n_rows, n_cols = _grid(len(shown))
     fig, axes = new_figure(n_rows, n_cols, height_in=2.9 * n_rows + 0.5, sharey=True)
-    names = robots(runs[0].frame)
+    names = robots(runs[0].trajectory)
     drawn = False
     top = 0.0
     for ax, index in zip(axes.flat, shown):
@@ -289,10 +296,10 @@ def per_robot_figure(runs: list[Run], info: ScenarioInfo, series: Series) -> str
         if window is not None:
             ax.set_xlim(*window)
         for run, style in zip(runs, _run_styles(runs)):
-            values = getter(run, index, robots(run.frame), info) if index < len(robots(run.frame)) else None
+            values = getter(run, index, robots(run.trajectory), info) if index < len(robots(run.trajectory)) else None
             if values is None or not np.isfinite(values).any():
                 continue
-            t = run.frame["t_s"].to_numpy(float)
+            t = run.trajectory["t_s"].to_numpy(float)
             keep = decimate(values)
             ax.plot(t[keep], values[keep], style, color=run.color, label=run.legend)
             inside = (t >= window[0]) & (t <= window[1]) if window is not None else np.ones(len(t), bool)
@@ -335,31 +342,32 @@ def modes_figure(runs: list[Run], info: ScenarioInfo) -> str:
     shown, n_robots = shown_robots(runs, info)
     if not shown:
         return ""
-    groups = mode_groups(runs[0].frame)
+    groups = mode_groups(runs[0].trajectory)
     by_name = {g.name: g for g in groups}
-    names = robots(runs[0].frame)
+    names = robots(runs[0].trajectory)
+    panel_robots: list[int | None]  # the robot index of each panel (None: a group, not a robot)
     if groups and all(g.name in names for g in groups):  # one group per robot (the paper's, per agent)
         found = [(i, names[i], by_name[names[i]]) for i in shown if names[i] in by_name]
-        shown = [i for i, _, _ in found]
+        panel_robots = [i for i, _, _ in found]
         panels = [(n, g) for _, n, g in found]
     else:  # groups that are not robots (a centralised team): one panel per group, whole run
         panels = [(g.name, g) for g in groups[:MAX_ROBOT_PANELS]]
-        shown, n_robots = [None] * len(panels), len(panels)
+        panel_robots, n_robots = [None] * len(panels), len(panels)
     if not panels:
         return ""
     n_rows, n_cols = _grid(len(panels))
     n_modes = max(len(g.modes) for _, g in panels)
     fig, axes = new_figure(n_rows, n_cols, height_in=(0.45 * n_modes + 1.6) * n_rows + 0.5)
     offsets = np.linspace(-0.12, 0.12, len(runs)) if len(runs) > 1 else np.zeros(1)
-    for ax, (robot, group), index in zip(axes.flat, panels, shown):
+    for ax, (robot, group), index in zip(axes.flat, panels, panel_robots):
         window = time_window(runs, index, info) if index is not None else None
         if window is not None:
             ax.set_xlim(*window)
         for run, style, offset in zip(runs, _run_styles(runs), offsets):
-            if group.active not in run.frame:
+            if group.active not in run.trajectory:
                 continue
-            t = run.frame["t_s"].to_numpy(float)
-            active = run.frame[group.active].to_numpy(float)
+            t = run.trajectory["t_s"].to_numpy(float)
+            active = run.trajectory[group.active].to_numpy(float)
             active = np.where(np.isfinite(active), active, np.roll(active, 1))  # the last row holds no mode
             keep = changes(active)
             ax.step(t[keep], active[keep] + offset, style, where="post", color=run.color, label=run.legend)
@@ -399,9 +407,9 @@ def encounters(runs: list[Run], info: ScenarioInfo, limit: int = 2) -> list[Enco
     for obstacle in [o for o in info.obstacles if o.moving][:limit]:
         best: tuple[float, int] | None = None
         for run in runs:
-            t = run.frame["t_s"].to_numpy(float)
-            for i, robot in enumerate(robots(run.frame)):
-                inside = np.linalg.norm(positions(run.frame, robot) - obstacle.at(t), axis=1) <= radius
+            t = run.trajectory["t_s"].to_numpy(float)
+            for i, robot in enumerate(robots(run.trajectory)):
+                inside = np.linalg.norm(positions(run.trajectory, robot) - obstacle.at(t), axis=1) <= radius
                 if inside.any() and (best is None or t[inside.argmax()] < best[0]):
                     best = (float(t[inside.argmax()]), i)
         if best is None:
@@ -409,11 +417,11 @@ def encounters(runs: list[Run], info: ScenarioInfo, limit: int = 2) -> list[Enco
         t_start, robot_index = best
         t_end = t_start
         for run in runs:
-            t = run.frame["t_s"].to_numpy(float)
-            names = robots(run.frame)
+            t = run.trajectory["t_s"].to_numpy(float)
+            names = robots(run.trajectory)
             if robot_index >= len(names):
                 continue
-            inside = np.linalg.norm(positions(run.frame, names[robot_index]) - obstacle.at(t), axis=1) <= radius
+            inside = np.linalg.norm(positions(run.trajectory, names[robot_index]) - obstacle.at(t), axis=1) <= radius
             after = (t >= t_start) & inside
             if after.any():
                 k = int(np.flatnonzero(after)[0])
@@ -425,11 +433,11 @@ def encounters(runs: list[Run], info: ScenarioInfo, limit: int = 2) -> list[Enco
 
 
 def _mode_at(run: Run, robot: str, index: int, k: int) -> str:
-    groups = mode_groups(run.frame)
+    groups = mode_groups(run.trajectory)
     group = next((g for g in groups if g.name == robot), groups[index] if index < len(groups) else None)
-    if group is None or group.active not in run.frame:
+    if group is None or group.active not in run.trajectory:
         return ""
-    value = run.frame[group.active].to_numpy(float)[min(k, len(run.frame) - 2)]
+    value = run.trajectory[group.active].to_numpy(float)[min(k, len(run.trajectory) - 2)]
     return group.modes[int(value)] if np.isfinite(value) and 0 <= int(value) < len(group.modes) else ""
 
 
@@ -437,18 +445,18 @@ def _mode_at(run: Run, robot: str, index: int, k: int) -> str:
 def snapshots_figure(runs: list[Run], info: ScenarioInfo, encounter: Encounter) -> str:
     """The encounter at N_SNAPSHOTS times (Fig. 12): each run's path so far and position, the
     obstacle with its safe-distance circle, and each run's distance and active composite task."""
-    runs = [r for r in _with_frames(runs) if encounter.robot < len(robots(r.frame))]
+    runs = [r for r in _with_frames(runs) if encounter.robot < len(robots(r.trajectory))]
     if not runs:
         return ""
-    t_grid = runs[0].frame["t_s"].to_numpy(float)
+    t_grid = runs[0].trajectory["t_s"].to_numpy(float)
     wanted = np.linspace(encounter.t_start_s, encounter.t_end_s, N_SNAPSHOTS)
     times = sorted({float(t_grid[int(np.argmin(abs(t_grid - w)))]) for w in wanted})
     lead_in_s = 1.0
     box = []
     for run in runs:
-        t = run.frame["t_s"].to_numpy(float)
+        t = run.trajectory["t_s"].to_numpy(float)
         mask = (t >= encounter.t_start_s - lead_in_s) & (t <= encounter.t_end_s)
-        box.append(positions(run.frame, robots(run.frame)[encounter.robot])[mask])
+        box.append(positions(run.trajectory, robots(run.trajectory)[encounter.robot])[mask])
     box.append(encounter.obstacle.at(np.asarray(times)))
     points = np.vstack(box)
     d = info.safe_distance_m or 0.0
@@ -464,19 +472,19 @@ def snapshots_figure(runs: list[Run], info: ScenarioInfo, encounter: Encounter) 
         sharey=True,
         layout="compressed",  # equal-aspect panels packed together: no empty band under the title
     )
-    robot_name = robots(runs[0].frame)[encounter.robot]
+    robot_name = robots(runs[0].trajectory)[encounter.robot]
     for ax, t_now in zip(axes.flat, times):
         centre = encounter.obstacle.at(t_now)
         trace = encounter.obstacle.at(np.linspace(encounter.t_start_s - lead_in_s, t_now, 50))
         ax.plot(trace[:, 0], trace[:, 1], ":", color="0.4", lw=1.0)
         ax.plot(*centre, "o", color="k", ms=6)
         if d:
-            ax.add_patch(Circle(centre, d, fill=False, ls="--", lw=1.0, color="k"))
+            ax.add_patch(Circle(_xy(centre), d, fill=False, ls="--", lw=1.0, color="k"))
         lines = []
         for run, style in zip(runs, _run_styles(runs)):
-            t = run.frame["t_s"].to_numpy(float)
+            t = run.trajectory["t_s"].to_numpy(float)
             k = int(np.argmin(abs(t - t_now)))
-            p = positions(run.frame, robots(run.frame)[encounter.robot])
+            p = positions(run.trajectory, robots(run.trajectory)[encounter.robot])
             start = int(np.searchsorted(t, encounter.t_start_s - lead_in_s))
             ax.plot(p[start : k + 1, 0], p[start : k + 1, 1], style, color=run.color)
             order = runs.index(run)  # each later dot smaller and on top: coinciding runs stay visible

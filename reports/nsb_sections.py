@@ -11,6 +11,8 @@ the state trajectories, then the generic mode and cost figures. The figures them
 
 from __future__ import annotations
 
+import functools
+
 from . import figures, nsb_figures
 from .blocks import Block, add_figure, modes_caption, open_loop_blocks
 from .runs import Run, baseline, robots, split_figureless
@@ -52,7 +54,7 @@ def comparisons(others: list[Run], base: Run | None) -> list[list[Run]]:
     for more than PAIRED_MAX_ROBOTS robots, SOLVERS_PER_BLOCK solvers with the baseline."""
     if not others:
         return [[base]] if base is not None else []
-    many = max(len(robots(r.frame)) for r in others) > PAIRED_MAX_ROBOTS
+    many = max(len(robots(r.trajectory)) for r in others) > PAIRED_MAX_ROBOTS
     size = SOLVERS_PER_BLOCK if many else 1
     chunks = [others[k : k + size] for k in range(0, len(others), size)]
     return [chunk + [base] if base is not None else chunk for chunk in chunks]
@@ -111,7 +113,7 @@ def _paper_figures(block: Block, pair: list[Run], info: ScenarioInfo) -> None:
             "The robot that meets the moving obstacle, at evenly spaced times while it is within sensing range: "
             "its path so far, its position (dot), the obstacle with its safe-distance circle; the box gives "
             "each run's distance to the obstacle and active composite task (Fig. 12).",
-            lambda enc=encounter: nsb_figures.snapshots_figure(pair, info, enc),
+            functools.partial(nsb_figures.snapshots_figure, pair, info, encounter),
         )
 
 

@@ -7,11 +7,13 @@ fraction``); this module only draws them.
 
 from __future__ import annotations
 
+from functools import partial
 from pathlib import Path
 
 import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
+from matplotlib.figure import Figure
 
 from benchmark.folder_files import write_atomic
 
@@ -25,7 +27,7 @@ METRIC_TITLES = {
 }
 
 
-def _draw(profiles: pd.DataFrame, metric: str):
+def _draw(profiles: pd.DataFrame, metric: str) -> Figure:
     """The figure of one metric's profile (log2 tau axis; a line ends at the largest finite tau)."""
     rows = profiles[profiles["metric"] == metric]
     fig, axes = new_figure(height_in=3.6, width_in=7.0)
@@ -57,16 +59,15 @@ def write_profile_figures(profiles: pd.DataFrame, directory: str | Path) -> list
     paths written."""
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
-    written = []
+    written: list[Path] = []
     for metric in sorted(profiles["metric"].unique()) if len(profiles) else ():
         fig = _draw(profiles, metric)
         try:
             with plt.rc_context(STYLE):
                 for suffix in ("svg", "pdf"):
                     path = directory / f"profile_{metric}.{suffix}"
-                    options = {"format": suffix, "metadata": {"Creator": None}, "bbox_inches": "tight"}
-                    # atomic: no link written through, no partial file left by a kill
-                    write_atomic(path, lambda tmp, f=fig, o=options: f.savefig(tmp, **o))
+                    save = partial(fig.savefig, format=suffix, metadata={"Creator": None}, bbox_inches="tight")
+                    write_atomic(path, save)  # atomic: no link written through, no partial file left by a kill
                     written.append(path)
         finally:
             plt.close(fig)

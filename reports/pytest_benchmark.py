@@ -35,6 +35,12 @@ class ReportError(MiocpBenchError, ValueError):
     """A report cannot be rendered from its input; the message names the file and the field."""
 
 
+def _object(data: dict, key: str) -> dict:
+    """``data[key]`` when it is a JSON object, else {} (a file may lack it or hold something else)."""
+    value = data.get(key)
+    return value if isinstance(value, dict) else {}
+
+
 @dataclass(frozen=True)
 class BenchmarkRow:
     name: str
@@ -109,8 +115,8 @@ def _rows(benchmarks: list[dict], extra_keys: list[str]) -> list[BenchmarkRow]:
     """One row per benchmark; ``extra_keys`` in EXTRA_FIRST become its quality cells, the rest extra."""
     rows = []
     for bench in benchmarks:
-        stats = bench.get("stats") if isinstance(bench.get("stats"), dict) else {}
-        extra = bench.get("extra_info") if isinstance(bench.get("extra_info"), dict) else {}
+        stats = _object(bench, "stats")
+        extra = _object(bench, "extra_info")
         rows.append(
             BenchmarkRow(
                 name=_text(bench.get("name") or bench.get("fullname")),
@@ -132,7 +138,7 @@ def _timing_figure(benchmarks: list[dict]) -> str:
     """Mean time per benchmark (ms, log scale) with its min-max range."""
     items = []
     for bench in benchmarks:
-        stats = bench.get("stats") if isinstance(bench.get("stats"), dict) else {}
+        stats = _object(bench, "stats")
         mean, low, high = (_number(stats.get(k)) for k in ("mean", "min", "max"))
         if mean is not None and mean > 0:
             low = low if low is not None and low > 0 else mean
@@ -146,10 +152,10 @@ def _timing_figure(benchmarks: list[dict]) -> str:
     fig, axes = new_figure(1, 1, height_in=0.42 * len(items) + 1.3)
     ax = axes[0, 0]
     y = np.arange(len(items))[::-1]
-    mean = np.array([1e3 * i[1] for i in items])
+    mean_ms = np.array([1e3 * i[1] for i in items])
     err = np.array([[1e3 * (i[1] - i[2]) for i in items], [1e3 * (i[3] - i[1]) for i in items]])
-    ax.errorbar(mean, y, xerr=np.maximum(err, 0), fmt="o", color="C0", ecolor="0.4", capsize=3)
-    for yk, m in zip(y, mean):
+    ax.errorbar(mean_ms, y, xerr=np.maximum(err, 0), fmt="o", color="C0", ecolor="0.4", capsize=3)
+    for yk, m in zip(y, mean_ms):
         ax.annotate(f"{m:.3g} ms", (m, yk), xytext=(0, 7), textcoords="offset points", ha="center", fontsize=8)
     ax.set_yticks(y, [i[0] for i in items])
     ax.set_xscale("log")
@@ -160,7 +166,7 @@ def _timing_figure(benchmarks: list[dict]) -> str:
 
 
 def _machine(info: dict) -> list[tuple[str, str]]:
-    cpu = info.get("cpu") if isinstance(info.get("cpu"), dict) else {}
+    cpu = _object(info, "cpu")
     pairs = [
         ("node", info.get("node")),
         ("CPU", cpu.get("brand_raw") or info.get("processor")),
@@ -187,8 +193,8 @@ def render_pytest_benchmark(json_path: str | os.PathLike, output: str | os.PathL
     data = _load(json_path)
     benchmarks = [b for b in data["benchmarks"] if isinstance(b, dict)]
     extra_keys = _extra_keys(benchmarks)
-    machine = data.get("machine_info") if isinstance(data.get("machine_info"), dict) else {}
-    commit = data.get("commit_info") if isinstance(data.get("commit_info"), dict) else {}
+    machine = _object(data, "machine_info")
+    commit = _object(data, "commit_info")
     html = (
         environment()
         .get_template("pytest_benchmark.html.j2")

@@ -32,6 +32,13 @@ class Run:
     frame: pd.DataFrame | None
 
     @property
+    def trajectory(self) -> pd.DataFrame:
+        """The stored trajectory, for the figures of runs that have one (they select those first)."""
+        if self.frame is None:
+            raise ValueError(f"{self.name}: no trajectory stored (status {self.status})")
+        return self.frame
+
+    @property
     def solver(self) -> str:
         return str(self.row.get("solver", ""))
 

@@ -72,7 +72,7 @@ def _present(rows: pd.DataFrame, column: str) -> bool:
         return bool((pd.to_numeric(rows[column], errors="coerce") > 0).any())
     if column in TEXT:
         return any(isinstance(v, str) and v.strip() for v in rows[column])
-    return rows[column].map(lambda v: _number(v) is not None).any()
+    return bool(rows[column].map(lambda v: _number(v) is not None).any())
 
 
 def columns_of(rows: pd.DataFrame) -> list[str]:

@@ -21,7 +21,7 @@ import os
 import re
 from collections.abc import Callable, Iterator
 from pathlib import Path
-from typing import ParamSpec, TypeVar
+from typing import TYPE_CHECKING, Any, ParamSpec, TypeVar
 
 import matplotlib
 
@@ -30,9 +30,12 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 
-from .exports import write_export  # noqa: E402
+from .exports import write_export, write_export_text  # noqa: E402
 
-STYLE = {
+if TYPE_CHECKING:
+    from matplotlib.typing import RcKeyType
+
+STYLE: dict[RcKeyType, Any] = {
     "svg.fonttype": "path",
     "svg.hashsalt": "miocp-bench",  # deterministic ids (made unique per figure below)
     "font.size": 10,
@@ -134,7 +137,7 @@ def to_svg(fig: Figure) -> str:
     svg = compact(_COMMENT.sub("", svg[svg.index("<svg") :]), f"f{next(_COUNTER)}-")
     if exported is not None:  # the same picture as a file of its own (the page's compact SVG)
         text = '<?xml version="1.0" encoding="utf-8"?>\n' + svg
-        write_export(exported.with_suffix(".svg"), lambda tmp: Path(tmp).write_text(text, encoding="utf-8"))
+        write_export_text(exported.with_suffix(".svg"), text)
     return svg
 
 
@@ -194,7 +197,7 @@ def _path_data(data: str) -> str:
 def _without_bare_groups(svg: str) -> str:
     """The SVG without its ``<g>`` elements that have no attribute (they change nothing; they
     were matplotlib's id holders), their content kept in place."""
-    parts, bare = _GROUP_TAG.split(svg), []
+    parts, bare = _GROUP_TAG.split(svg), list[bool]()
     for k in range(1, len(parts), 2):
         tag = parts[k]
         if tag == "</g>":

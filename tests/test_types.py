@@ -1,4 +1,4 @@
-"""The type check of pyproject.toml's [tool.mypy] files (formulations/, solvers/base.py, solvers/registry.py, reports/)."""
+"""The type check of pyproject.toml's [tool.mypy] files (formulations/, solvers/base.py and registry.py, reports/)."""
 
 import importlib.util
 import subprocess

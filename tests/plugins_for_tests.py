@@ -215,29 +215,15 @@ class WaitingSolver(Solver):
 
 def small_problem(n_intervals: int = 6, v_max_mps: float = 1.0, horizon_s: float = 0.6):
     """A one-state problem with a speed bound (for problem-plugin tests)."""
-    import casadi as ca
+    from tests_helpers import switch_problem
 
-    from formulations import ModeGroup, Problem
-
-    x, w, t = ca.SX.sym("x"), ca.SX.sym("w", 2), ca.SX.sym("t")
-    return Problem(
-        name="small",
-        scenario="small",
-        x=x,
-        w=w,
-        t=t,
-        mode_dynamics=[ca.SX(1.0), ca.SX(-1.0)],
-        mode_groups=[ModeGroup("switch", ("up", "down"))],
-        state_names=["x"],
-        x0=[0.0],
+    return switch_problem(
+        "small",
+        lambda x: {"stage_cost": (x - 0.5) ** 2},
         x_lb=-v_max_mps,
         x_ub=v_max_mps,
         horizon_s=horizon_s,
         n_intervals=n_intervals,
-        stage_cost=(x - 0.5) ** 2,
-        integrator="euler",
-        plant_integrator="euler",
-        plant_substeps=1,
     )
 
 

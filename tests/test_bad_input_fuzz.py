@@ -15,6 +15,7 @@ from hypothesis import strategies as st
 
 import benchmark.cli as cli
 from formulations import ModeGroup, Problem, ProblemError
+from tests_helpers import tiny_kwargs
 
 VALID = {"description": "ok", "matrix": [{"scenarios": ["nsb_encounter"], "solvers": ["logic"], "mode": "open_loop"}]}
 
@@ -172,23 +173,8 @@ def test_bad_run_arguments_are_one_line(capsys, no_runs, tmp_path, argv, named):
 
 
 def _problem(**changes) -> Problem:
-    x, w, t = ca.SX.sym("x", 2), ca.SX.sym("w", 2), ca.SX.sym("t")
-    fields = dict(
-        name="p",
-        scenario="p",
-        x=x,
-        w=w,
-        t=t,
-        mode_dynamics=[ca.vertcat(x[1], -x[0]), ca.vertcat(1, 0)],
-        mode_groups=[ModeGroup("g", ("a", "b"))],
-        state_names=["p", "v"],
-        x0=[0.1, 0.2],
-        horizon_s=1.0,
-        n_intervals=10,
-        stage_cost=ca.sumsqr(x),
-    )
-    fields.update(changes)
-    return Problem(**fields)
+    """The tiny valid problem with x0 = (0.1, 0.2) inside its bounds, a field changed by ``changes``."""
+    return Problem(**tiny_kwargs(**{"x0": [0.1, 0.2], **changes}))
 
 
 BAD_PROBLEM_ARGS = st.sampled_from(

@@ -98,8 +98,13 @@ def test_with_keys_adds_instance_and_config_without_changing_the_rows():
     assert with_keys(with_options)["instance"].iloc[0] == "p/s[n_intervals=20]/open_loop/0"
 
 
+def _by_instance(ratios: dict[str, list[float]]) -> pd.DataFrame:
+    """Expected ratios: a column per configuration, a row per instance I0..I3 of ROWS."""
+    return pd.DataFrame(ratios, index=pd.Index([I0, I1, I2, I3], name="instance"))
+
+
 def test_cost_ratios_by_hand():
-    expected = pd.DataFrame(
+    expected = _by_instance(
         {
             # seed 0: best 10 -> 10/10, 1 + (12 - 10)/10, 1 + (15 - 10)/10
             # seed 1: best 8 (tie) -> 1, 1, sur error
@@ -108,8 +113,7 @@ def test_cost_ratios_by_hand():
             BNB: [1.0, 1.0, INF, 1.0],
             CIA: [1.2, 1.0, INF, INF],
             SUR: [1.5, INF, INF, 1.5],
-        },
-        index=pd.Index([I0, I1, I2, I3], name="instance"),
+        }
     )
     ratios = performance_ratios(ROWS, "cost")
     pd.testing.assert_frame_equal(ratios, expected, check_names=False)
@@ -117,7 +121,7 @@ def test_cost_ratios_by_hand():
 
 
 def test_time_ratios_by_hand():
-    expected = pd.DataFrame(
+    expected = _by_instance(
         {
             # seed 0: min 0.5 -> 2/0.5, 1/0.5, 0.5/0.5
             # seed 1: ok runs 4 and 2 -> 4/2, 2/2, sur error
@@ -125,8 +129,7 @@ def test_time_ratios_by_hand():
             BNB: [4.0, 2.0, INF, 2.0],
             CIA: [2.0, 1.0, INF, INF],
             SUR: [1.0, INF, INF, 1.0],
-        },
-        index=pd.Index([I0, I1, I2, I3], name="instance"),
+        }
     )
     pd.testing.assert_frame_equal(performance_ratios(ROWS, "time"), expected, check_names=False)
 

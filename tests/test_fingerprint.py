@@ -23,6 +23,7 @@ from benchmark.storage import ResultsStore, load_results
 from formulations import ModeGroup, PathConstraint, Problem
 from formulations.fingerprint import problem_fingerprint, split_fingerprint
 from formulations.mode_rules import ModeRules
+from tests_helpers import folder_without
 
 ROOT = Path(__file__).resolve().parents[1]
 BUILDS = (("nsb_static", 0), ("nsb_crossing_3", 0), ("lotka_volterra_dwell", 0), ("switched_lq", 3))
@@ -179,13 +180,8 @@ def test_an_error_row_has_an_empty_fingerprint_and_an_ok_row_the_problems():
 
 
 def test_a_folder_written_before_the_column_existed_reads_and_resumes(tmp_path):
-    with ResultsStore(tmp_path) as store:
-        store.append({"problem": "p", "scenario": "s", "solver": "sur", "status": "ok", "cost": 1.0, "run_id": "a"})
-    for name, read, write in (
-        ("results.parquet", pd.read_parquet, lambda f, p: f.to_parquet(p, index=False)),
-        ("results.csv", pd.read_csv, lambda f, p: f.to_csv(p, index=False)),
-    ):
-        write(read(tmp_path / name).drop(columns=["problem_fingerprint"]), tmp_path / name)
+    row = {"problem": "p", "scenario": "s", "solver": "sur", "status": "ok", "cost": 1.0, "run_id": "a"}
+    folder_without(tmp_path, row, "problem_fingerprint")
     assert load_results(tmp_path)["problem_fingerprint"].tolist() == [""]
     with ResultsStore(tmp_path) as store:
         row = {"problem": "p", "scenario": "s", "solver": "cia", "status": "ok", "run_id": "b"}

@@ -55,16 +55,23 @@ def ceiling(x0: float = 0.6, n: int = 6) -> Problem:
     )  # fmt: skip
 
 
+def _descends_on_interval_0(name: str, problem: Problem):
+    """The backend's solution of ``problem`` from x0 (skipped where it is not installed), checked to
+    be ok and to descend on interval 0."""
+    if not available(name):
+        pytest.skip(f"{name} is not installed")
+    sol = solvers.create(name).compile(problem).solve(problem.x0, 0.0, problem.p_default)
+    assert sol.status == "ok", sol.message
+    assert problem.w_to_modes(sol.w[0])[0] == 1  # down
+    return sol
+
+
 @pytest.mark.parametrize("name", [*EXACT, *ROUNDING, "highs"])
 def test_a_time_vanishing_constraint_holds_on_interval_0(name):
     """Before t = 0.3 s climbing is forbidden; the best plan climbs as soon as it may. Every backend's
     plan descends on interval 0 (before, the NLP left node 0 out and every backend climbed there)."""
-    if not available(name):
-        pytest.skip(f"{name} is not installed")
     problem = curfew()
-    sol = solvers.create(name).compile(problem).solve(problem.x0, 0.0, problem.p_default)
-    assert sol.status == "ok", sol.message
-    assert problem.w_to_modes(sol.w[0])[0] == 1  # down
+    sol = _descends_on_interval_0(name, problem)
     if sol.w_rel is not None:
         assert sol.w_rel[0, 0] <= 1e-6
     if name in (*EXACT, "highs"):
@@ -76,12 +83,8 @@ def test_a_time_vanishing_constraint_holds_on_interval_0(name):
 @pytest.mark.parametrize("name", [*EXACT, *ROUNDING])
 def test_a_state_vanishing_constraint_holds_on_interval_0(name):
     """From x0 = 0.6 above the ceiling, climbing on interval 0 breaks 'x <= 0.5 while up' at x0."""
-    if not available(name):
-        pytest.skip(f"{name} is not installed")
     problem = ceiling()
-    sol = solvers.create(name).compile(problem).solve(problem.x0, 0.0, problem.p_default)
-    assert sol.status == "ok", sol.message
-    assert problem.w_to_modes(sol.w[0])[0] == 1  # down
+    _descends_on_interval_0(name, problem)
     if name in EXACT:
         assert metrics(problem, open_loop(problem, solvers.create(name).compile(problem)))["max_violation"] <= 1e-8
 

@@ -14,46 +14,34 @@ from formulations.integrators import step_function
 EMPTY = np.zeros(0)
 
 
-def decay_problem() -> Problem:
-    """x' = -x: one state, one mode."""
-    x = ca.SX.sym("x")
-    w = ca.SX.sym("w")
-    t = ca.SX.sym("t")
+def _one_state(name: str, x0: float, modes: dict) -> Problem:
+    """x(0) = x0, cost x^2 over 10 intervals of 0.1 s; ``modes`` maps each mode's name to its
+    dynamics as a function of (x, t)."""
+    x, t = ca.SX.sym("x"), ca.SX.sym("t")
     return Problem(
-        name="decay",
+        name=name,
         scenario="unit",
         x=x,
-        w=w,
+        w=ca.SX.sym("w", len(modes)),
         t=t,
-        mode_dynamics=[-x],
-        mode_groups=[ModeGroup("g", ("only",))],
+        mode_dynamics=[f(x, t) for f in modes.values()],
+        mode_groups=[ModeGroup("g", tuple(modes))],
         state_names=["x"],
-        x0=[1.0],
+        x0=[x0],
         horizon_s=1.0,
         n_intervals=10,
         stage_cost=x**2,
     )
+
+
+def decay_problem() -> Problem:
+    """x' = -x: one state, one mode."""
+    return _one_state("decay", 1.0, {"only": lambda x, t: -x})
 
 
 def forced_problem() -> Problem:
     """x' = w0 (-x + sin t) + w1 (2 t): time-varying dynamics, two modes."""
-    x = ca.SX.sym("x")
-    w = ca.SX.sym("w", 2)
-    t = ca.SX.sym("t")
-    return Problem(
-        name="forced",
-        scenario="unit",
-        x=x,
-        w=w,
-        t=t,
-        mode_dynamics=[-x + ca.sin(t), 2.0 * t],
-        mode_groups=[ModeGroup("g", ("decay", "ramp"))],
-        state_names=["x"],
-        x0=[0.5],
-        horizon_s=1.0,
-        n_intervals=10,
-        stage_cost=x**2,
-    )
+    return _one_state("forced", 0.5, {"decay": lambda x, t: -x + ca.sin(t), "ramp": lambda x, t: 2.0 * t})
 
 
 @pytest.fixture(scope="module")

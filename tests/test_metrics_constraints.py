@@ -16,6 +16,7 @@ from benchmark.metrics import metrics
 from benchmark.runner import Case, run_case
 from benchmark.simulate import Trajectory
 from formulations import ModeGroup, PathConstraint, Problem
+from tests_helpers import given_trajectory
 
 
 def cart(n_intervals: int = 4, terminal: bool = False) -> Problem:
@@ -57,22 +58,8 @@ def trajectory(problem: Problem, x: np.ndarray, u: np.ndarray, mode: str = "clos
     n = len(u)
     w = np.tile(problem.modes_to_w([0]), (n, 1))
     t = problem.dt_s * np.arange(n + 1)
-    p = np.zeros((n + 1, 0))
-    return Trajectory(
-        mode,
-        t,
-        x,
-        w,
-        np.full((n, problem.nw), np.nan),
-        u.reshape(n, problem.nu),
-        p[:-1],
-        p,
-        np.ones(n),
-        ["ok"] * n,
-        [""] * n,
-        np.full(n, np.nan),
-        np.full(n, np.nan),
-        stage_cost=np.zeros(n),
+    return given_trajectory(
+        problem, mode, t, x, w, u.reshape(n, problem.nu), np.zeros((n + 1, 0)), np.ones(n), np.zeros(n)
     )
 
 

@@ -14,30 +14,15 @@ import solvers
 from benchmark.executor import run_cases
 from benchmark.metrics import metrics
 from benchmark.runner import Case
-from benchmark.simulate import Trajectory, closed_loop, open_loop, worst_status
+from benchmark.simulate import closed_loop, open_loop, worst_status
 from benchmark.storage import RESULT_COLUMNS, ResultsStore, check_folder, load_results
-from tests_helpers import toy_problem
+from tests_helpers import folder_without, given_trajectory, toy_problem
 
 
 def _static_trajectory(problem, x, w, t_s, stage_cost):
     n = len(w)
     p_true = np.array([problem.environment.truth(t, xk) for t, xk in zip(t_s, x)])
-    return Trajectory(
-        "closed_loop",
-        np.asarray(t_s),
-        np.asarray(x),
-        np.asarray(w),
-        np.full((n, problem.nw), np.nan),
-        np.zeros((n, 0)),
-        p_true[:-1],
-        p_true,
-        np.full(n, 2.0),
-        ["ok"] * n,
-        [""] * n,
-        np.full(n, np.nan),
-        np.full(n, np.nan),
-        stage_cost=np.asarray(stage_cost),
-    )
+    return given_trajectory(problem, "closed_loop", t_s, x, w, np.zeros((n, 0)), p_true, np.full(n, 2.0), stage_cost)
 
 
 def test_switch_counts_per_group():
@@ -151,14 +136,8 @@ def test_median_step_ms_is_the_median_of_a_closed_loops_solve_times_and_open_loo
 
 
 def test_a_folder_written_without_median_step_ms_loads_with_it_empty_and_takes_new_rows(tmp_path):
-    with ResultsStore(tmp_path) as store:
-        store.append({"scenario": "s", "solver": "y", "status": "ok", "run_id": "r0", "mean_step_ms": 2.0})
-    for name, read, write in (
-        ("results.parquet", pd.read_parquet, lambda rows, path: rows.to_parquet(path, index=False)),
-        ("results.csv", pd.read_csv, lambda rows, path: rows.to_csv(path, index=False)),
-    ):
-        rows = read(tmp_path / name).drop(columns=["median_step_ms"])
-        write(rows, tmp_path / name)
+    row = {"scenario": "s", "solver": "y", "status": "ok", "run_id": "r0", "mean_step_ms": 2.0}
+    folder_without(tmp_path, row, "median_step_ms")
     old = load_results(tmp_path)
     assert list(old.columns[: len(RESULT_COLUMNS)]) == RESULT_COLUMNS and np.isnan(old["median_step_ms"].item())
     check_folder(tmp_path)  # what --resume checks

@@ -18,6 +18,7 @@ from benchmark.storage import ResultsStore, load_results
 from benchmark.tables import markdown_table
 from formulations.mode_rules import ModeRules, count_violations, linear_rows
 from formulations.problem import ProblemError
+from tests_helpers import folder_without
 
 
 def egerstedt(**rules):
@@ -103,14 +104,8 @@ def test_problems_without_rules_count_nothing_and_tables_hide_the_column():
 
 def test_a_folder_written_before_the_column_existed_reads_and_resumes(tmp_path):
     """Results folders written before 0.3.0 have no mode_violations: they read with it empty and take new rows."""
-    with ResultsStore(tmp_path) as store:
-        store.append({"problem": "p", "scenario": "s", "solver": "sur", "status": "ok", "cost": 1.0, "run_id": "a"})
-    for name, read, write in (
-        ("results.parquet", pd.read_parquet, lambda f, p: f.to_parquet(p, index=False)),
-        ("results.csv", pd.read_csv, lambda f, p: f.to_csv(p, index=False)),
-    ):
-        path = tmp_path / name
-        write(read(path).drop(columns=["mode_violations"]), path)
+    row = {"problem": "p", "scenario": "s", "solver": "sur", "status": "ok", "cost": 1.0, "run_id": "a"}
+    folder_without(tmp_path, row, "mode_violations")
     old = load_results(tmp_path)
     assert old["mode_violations"].isna().all() and old["cost"].tolist() == [1.0]
     with ResultsStore(tmp_path) as store:

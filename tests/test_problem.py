@@ -12,36 +12,9 @@ import pytest
 import formulations
 import solvers
 from formulations import ModeGroup, PathConstraint, Problem, ProblemError
+from tests_helpers import tiny_kwargs, tiny_symbols
 
-# ---------------------------------------------------------------------------
-# a tiny valid problem
-# ---------------------------------------------------------------------------
-#   2 states, one SOS1 group with modes a, b:
-#   x' = w0 * [1, 0] + w1 * [-1, x0],   stage cost x^T x
-
-
-def tiny_symbols():
-    return ca.SX.sym("x", 2), ca.SX.sym("w", 2), ca.SX.sym("t")
-
-
-def tiny_kwargs(**changes) -> dict:
-    x, w, t = changes.pop("_symbols", None) or tiny_symbols()
-    kwargs = dict(
-        name="tiny",
-        scenario="unit",
-        x=x,
-        w=w,
-        t=t,
-        mode_dynamics=[ca.vertcat(1.0, 0.0), ca.vertcat(-1.0, x[0])],
-        mode_groups=[ModeGroup("g", ("a", "b"))],
-        state_names=["x0", "x1"],
-        x0=[0.0, 0.0],
-        horizon_s=1.0,
-        n_intervals=10,
-        stage_cost=ca.dot(x, x),
-    )
-    kwargs.update(changes)
-    return kwargs
+# a tiny valid problem: tests_helpers.tiny_kwargs (2 states, one SOS1 group with modes a, b)
 
 
 def tiny(**changes) -> Problem:

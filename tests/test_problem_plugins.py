@@ -316,34 +316,13 @@ def test_run_case_sets_the_solver_seed_and_the_global_generators():
 
 def test_a_workers_notice_is_shown_while_it_runs_and_logged(tmp_path):
     out = tmp_path / "out"
-    proc = run_cli(
-        "run",
-        "--scenario",
-        SMALL,
-        "--solver",
-        "plugins_for_tests:NoticeSolver",
-        "--mode",
-        "open_loop",
-        "--out",
-        str(out),
-        "--no-report",
-    )
+    args = ["run", "--scenario", SMALL, "--solver", "plugins_for_tests:NoticeSolver", "--mode", "open_loop"]
+    args.append("--no-report")
+    proc = run_cli(*args, "--out", str(out))
     assert proc.returncode == 0, proc.stderr
     assert "pretending to compile the NLP functions to C (about 1 s)" in proc.stderr
     assert "pretending to compile" in (out / "selection.log").read_text()
-    quiet = run_cli(
-        "run",
-        "--scenario",
-        SMALL,
-        "--solver",
-        "plugins_for_tests:NoticeSolver",
-        "--mode",
-        "open_loop",
-        "--out",
-        str(tmp_path / "q"),
-        "--no-report",
-        "--quiet",
-    )
+    quiet = run_cli(*args, "--out", str(tmp_path / "q"), "--quiet")
     assert quiet.returncode == 0 and quiet.stderr == "" and quiet.stdout == ""
 
 

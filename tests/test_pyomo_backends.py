@@ -17,7 +17,7 @@ import pytest
 
 import formulations
 from benchmark.simulate import open_loop
-from formulations import ModeGroup, Problem
+from formulations import Problem
 from formulations.integrators import step_function
 from formulations.nsb_paper import NsbParams, Obstacle, build_from_params
 from solvers.backends.highs import HighsSolver
@@ -25,7 +25,7 @@ from solvers.backends.scip import ScipSolver
 from solvers.base import Availability, SolverError
 from solvers.transcription.nlp import RelaxedNlp
 from solvers.transcription.pyomo_model import SUPPORTED_OPS, build_model, is_linear, translate
-from tests_helpers import toy_problem
+from tests_helpers import switch_problem, toy_problem
 
 needs_scip = pytest.mark.skipif(not ScipSolver.available(), reason="pyscipopt not installed")
 
@@ -40,25 +40,12 @@ def scalar_problem(
     stage, terminal, n_intervals: int = 6, x_lb: float = -0.4, x_ub: float = 0.4, name: str = "linear"
 ) -> Problem:
     """x' = w_up - w_down on [0, 1.2], x0 = 0, lb <= x <= ub; stage and terminal cost are functions of x."""
-    x, w, t = ca.SX.sym("x"), ca.SX.sym("w", 2), ca.SX.sym("t")
-    return Problem(
-        name=name,
-        scenario=name,
-        x=x,
-        w=w,
-        t=t,
-        mode_dynamics=[ca.SX(1.0), ca.SX(-1.0)],
-        mode_groups=[ModeGroup("switch", ("up", "down"))],
-        state_names=["x"],
-        x0=[0.0],
+    return switch_problem(
+        name,
+        lambda x: {"stage_cost": stage(x), "terminal_cost": terminal(x)},
         horizon_s=1.2,
         n_intervals=n_intervals,
         t_final_s=1.2,
-        stage_cost=stage(x),
-        terminal_cost=terminal(x),
-        integrator="euler",
-        plant_integrator="euler",
-        plant_substeps=1,
         x_lb=x_lb,
         x_ub=x_ub,
     )

@@ -26,41 +26,111 @@ def assert_usage_error(proc: subprocess.CompletedProcess, words: list[str]) -> N
         assert word in lines[0], (word, lines[0])
 
 
+def tiny_symbols():
+    """The symbols of tiny_kwargs' problem: x (2 states), w (2 modes), t."""
+    return ca.SX.sym("x", 2), ca.SX.sym("w", 2), ca.SX.sym("t")
+
+
+def tiny_kwargs(**changes) -> dict:
+    """Problem keywords of a tiny valid problem, 2 states and one SOS1 group with modes a, b:
+    x' = w_a * [1, 0] + w_b * [-1, x_0], stage cost x^T x. ``changes`` replace fields (``_symbols``:
+    the symbols to write them with, from tiny_symbols)."""
+    x, w, t = changes.pop("_symbols", None) or tiny_symbols()
+    kwargs = dict(
+        name="tiny",
+        scenario="unit",
+        x=x,
+        w=w,
+        t=t,
+        mode_dynamics=[ca.vertcat(1.0, 0.0), ca.vertcat(-1.0, x[0])],
+        mode_groups=[ModeGroup("g", ("a", "b"))],
+        state_names=["x0", "x1"],
+        x0=[0.0, 0.0],
+        horizon_s=1.0,
+        n_intervals=10,
+        stage_cost=ca.dot(x, x),
+    )
+    kwargs.update(changes)
+    return kwargs
+
+
+def switch_problem(name: str, costs, **fields) -> Problem:
+    """x' = w_up - w_down (plus a ``drift`` in ``fields``) from x0 = 0, one group (up, down), Euler
+    steps in the NLP and the plant: the one-state problem of many tests. ``costs(x)`` gives the
+    fields written with the state symbol (stage_cost, terminal_cost, path_constraints), ``fields``
+    the others (horizon_s, n_intervals, bounds) and any change to the defaults."""
+    x, w, t = ca.SX.sym("x"), ca.SX.sym("w", 2), ca.SX.sym("t")
+    base = dict(
+        name=name,
+        scenario=name,
+        x=x,
+        w=w,
+        t=t,
+        mode_dynamics=[ca.SX(1.0), ca.SX(-1.0)],
+        mode_groups=[ModeGroup("switch", ("up", "down"))],
+        state_names=["x"],
+        x0=[0.0],
+        integrator="euler",
+        plant_integrator="euler",
+        plant_substeps=1,
+    )
+    return Problem(**{**base, **costs(x), **fields})
+
+
 def toy_problem(n_intervals: int = 6, hard_lower: float | None = None, **changes) -> Problem:
     """x' = w_up * 1 + w_down * (-1) + 0.5 (drift), cost (x - 0.3)^2 + 2 x_T^2: a convex relaxation.
 
     Mode fields do not depend on x, so the relaxed NLP is a convex QP and its value is a true
     lower bound on every binary plan, which tests can enumerate.
     """
-    x = ca.SX.sym("x")
-    w = ca.SX.sym("w", 2)
-    t = ca.SX.sym("t")
-    cons = [] if hard_lower is None else [PathConstraint("floor", x - hard_lower)]
-    fields = dict(
-        name="toy",
-        scenario="toy",
-        x=x,
-        w=w,
-        t=t,
-        mode_dynamics=[ca.SX(1.0), ca.SX(-1.0)],
-        drift=ca.SX(0.5),
-        mode_groups=[ModeGroup("switch", ("up", "down"))],
-        state_names=["x"],
-        x0=[0.0],
-        horizon_s=1.2,
-        n_intervals=n_intervals,
-        stage_cost=(x - 0.3) ** 2,
-        terminal_cost=2 * x**2,
-        path_constraints=cons,
-        integrator="euler",
-        plant_integrator="euler",
-        plant_substeps=1,
-        t_final_s=1.2,
-        x_lb=-5.0,
-        x_ub=5.0,
+
+    def costs(x):
+        cons = [] if hard_lower is None else [PathConstraint("floor", x - hard_lower)]
+        return dict(stage_cost=(x - 0.3) ** 2, terminal_cost=2 * x**2, path_constraints=cons)
+
+    fields = dict(drift=ca.SX(0.5), horizon_s=1.2, n_intervals=n_intervals, t_final_s=1.2, x_lb=-5.0, x_ub=5.0)
+    return switch_problem("toy", costs, **{**fields, **changes})
+
+
+def given_trajectory(problem: Problem, mode: str, t_s, x, w, u, p_true, step_ms, stage_cost):
+    """A Trajectory of states, modes and controls given by hand (``p_true`` at each sample time, the
+    measured ``p`` the same on each interval), every step ok, no relaxed controls, eta or relaxed
+    objective: what the metrics read, without a solver."""
+    from benchmark.simulate import Trajectory
+
+    n = len(w)
+    return Trajectory(
+        mode,
+        np.asarray(t_s),
+        np.asarray(x),
+        np.asarray(w),
+        np.full((n, problem.nw), np.nan),
+        np.asarray(u),
+        p_true[:-1],
+        p_true,
+        np.asarray(step_ms),
+        ["ok"] * n,
+        [""] * n,
+        np.full(n, np.nan),
+        np.full(n, np.nan),
+        stage_cost=np.asarray(stage_cost),
     )
-    fields.update(changes)
-    return Problem(**fields)
+
+
+def folder_without(folder: Path, row: dict, column: str) -> None:
+    """A results folder of one row as written before ``column`` existed: the row stored, then the
+    column dropped from results.parquet and results.csv."""
+    import pandas as pd
+
+    from benchmark.storage import ResultsStore
+
+    with ResultsStore(folder) as store:
+        store.append(row)
+    for name, read, write in (
+        ("results.parquet", pd.read_parquet, lambda rows, path: rows.to_parquet(path, index=False)),
+        ("results.csv", pd.read_csv, lambda rows, path: rows.to_csv(path, index=False)),
+    ):
+        write(read(folder / name).drop(columns=[column]), folder / name)
 
 
 def fixed_settings(**given):

@@ -16,7 +16,7 @@ from hypothesis.extra import numpy as hnp
 
 from solvers.cia import BinApprox, CiaResult, cia, count_switches, solve_bnb, solve_milp
 from solvers.rounding import is_sos1, rounding_error, sur
-from solvers.rounding.cia_memo import grown_memo, memo_check_insert, new_memo
+from solvers.rounding.cia._memo import grown_memo, memo_check_insert, new_memo
 
 ETA_TOL = 1e-9
 

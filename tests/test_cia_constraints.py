@@ -14,8 +14,8 @@ import pytest
 
 from solvers.cia import BinApprox, solve_bnb, solve_milp
 from solvers.rounding import is_sos1, rounding_error
-from solvers.rounding.cia_check import np_sum, plan_error, plan_feasible
-from solvers.rounding.cia_problem import DWELL_RTOL
+from solvers.rounding.cia._check import np_sum, plan_error, plan_feasible
+from solvers.rounding.cia._problem import DWELL_RTOL
 
 ETA_TOL = 1e-9
 
@@ -234,7 +234,7 @@ def test_is_feasible_matches_reference(seed):
 
 @pytest.mark.parametrize("seed", range(20))
 def test_compiled_plan_check_matches_is_feasible(seed):
-    """The heuristics' compiled check (cia_check) accepts exactly the plans is_feasible accepts, and
+    """The heuristics' compiled check (cia._check) accepts exactly the plans is_feasible accepts, and
     its error is rounding_error to the bit."""
     names = _combo(seed + 700)
     w_rel, dt, _, cons = random_instance(seed + 700, names)

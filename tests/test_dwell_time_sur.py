@@ -13,8 +13,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from solvers.cia import BinApprox, cia
-from solvers.rounding.cia_incumbent import dwell_time_sur, heuristic_incumbent, threshold_rounding
-from solvers.rounding.cia_problem import DWELL_RTOL, modes_to_w
+from solvers.rounding.cia._incumbent import dwell_time_sur, heuristic_incumbent, threshold_rounding
+from solvers.rounding.cia._problem import DWELL_RTOL, modes_to_w
 from solvers.rounding.sum_up import rounding_error, sur
 
 

@@ -1,5 +1,9 @@
 """``bnb``: NLP-based branch-and-bound over the mode variables of the one compiled relaxed NLP.
 
+The search branches on modes and solves an NLP at every node (:class:`_ModeSearch`); it is not
+CIA's rounding search (``cia[method=bnb]``, :func:`solvers.cia.solve_bnb`), which branches over
+roundings of one relaxed plan without solving an NLP.
+
 A node restricts modes on intervals through the variable bounds of the relaxed NLP (no rebuild
 per node) and is warm-started from its parent's solution. The search is best-first with
 depth-first dives (the child nearer to the relaxed value first); the first incumbent is SUR's
@@ -63,7 +67,7 @@ def relaxation_is_convex(nlp: RelaxedNlp) -> bool:
 
 
 @dataclass(order=True)
-class _Node:
+class _ModeNode:
     bound: float
     order: int
     w_lb: np.ndarray = None
@@ -90,7 +94,7 @@ class BnbCompiled(RelaxedNlpCompiled):
         k, j = np.unravel_index(int(np.argmax(frac)), frac.shape)
         return None if frac[k, j] <= INTEGRALITY_TOL else (int(k), int(j))
 
-    def _children(self, node: _Node, k: int, j: int) -> list[tuple[np.ndarray, np.ndarray]]:
+    def _children(self, node: _ModeNode, k: int, j: int) -> list[tuple[np.ndarray, np.ndarray]]:
         """Mode j on interval k switched on (others of its group off) and off; preferred first."""
         group = next(sl for sl in self.problem.group_slices if sl.start <= j < sl.stop)
         up_lb, up_ub = node.w_lb.copy(), node.w_ub.copy()
@@ -112,7 +116,7 @@ class BnbCompiled(RelaxedNlpCompiled):
             return Solution(status, np.full((n, nw), np.nan), root.u, message=f"root relaxation: {root.return_status}")
         w_sur, _ = round_plan(pr, root.w)
         incumbent = nlp.solve(x0, t0_s, p, guess=root.primal, w_lb=w_sur, w_ub=w_sur)
-        search = _Search(self, x0, t0_s, p, start)
+        search = _ModeSearch(self, x0, t0_s, p, start)
         search.record(root.objective)
         if incumbent.status == "ok":
             search.best_value, search.best = incumbent.objective, incumbent
@@ -120,7 +124,7 @@ class BnbCompiled(RelaxedNlpCompiled):
         search.run(root)
         return self._solution(root, search)
 
-    def _solution(self, root: NlpResult, search: _Search) -> Solution:
+    def _solution(self, root: NlpResult, search: _ModeSearch) -> Solution:
         """The best plan found (status ok, or limit with the gap left), or none (limit / infeasible)."""
         opts, n, nw = self.options, self.problem.n_intervals, self.problem.nw
         best, best_value, nodes, limited = search.best, search.best_value, search.nodes, search.limited
@@ -164,7 +168,7 @@ class BnbCompiled(RelaxedNlpCompiled):
         )
 
 
-class _Search:
+class _ModeSearch:
     """One branch-and-bound from a solved root: best-first over open nodes, a depth-first dive
     from each, children pruned against the incumbent by the relative gap."""
 
@@ -172,7 +176,7 @@ class _Search:
         self.compiled, self.x0, self.t0_s, self.p, self.start = compiled, x0, t0_s, p, start
         self.best_value: float = np.inf
         self.best: NlpResult | None = None
-        self.heap: list[_Node] = []
+        self.heap: list[_ModeNode] = []
         self.nodes, self.limited = 2, False  # the root and the rounded incumbent
         self._counter = itertools.count()
         self.trace: list[list[float]] = []
@@ -195,7 +199,7 @@ class _Search:
 
     def run(self, root: NlpResult) -> None:
         n, nw = self.compiled.problem.n_intervals, self.compiled.problem.nw
-        self.heap = [_Node(root.objective, next(self._counter), np.zeros((n, nw)), np.ones((n, nw)), root)]
+        self.heap = [_ModeNode(root.objective, next(self._counter), np.zeros((n, nw)), np.ones((n, nw)), root)]
         while self.heap and not self.limited:
             node = heapq.heappop(self.heap)
             self.record(node.bound)  # best-first: the smallest bound of the open nodes
@@ -204,7 +208,7 @@ class _Search:
                 break
             self._dive(node)
 
-    def _dive(self, node: _Node | None) -> None:
+    def _dive(self, node: _ModeNode | None) -> None:
         compiled, opts = self.compiled, self.compiled.options
         while node is not None:  # depth-first dive
             branch = compiled._branch_variable(node.result.w, node.w_lb, node.w_ub)
@@ -218,7 +222,7 @@ class _Search:
                 res = compiled.nlp.solve(self.x0, self.t0_s, self.p, guess=node.result.primal, w_lb=w_lb, w_ub=w_ub)
                 self.nodes += 1
                 if res.status == "ok" and not self.prune(res.objective):
-                    kept.append(_Node(res.objective, next(self._counter), w_lb, w_ub, res))
+                    kept.append(_ModeNode(res.objective, next(self._counter), w_lb, w_ub, res))
             self.limited = self.nodes >= opts.max_nodes or time.perf_counter() - self.start >= opts.time_limit_s
             node = kept[0] if kept else None
             for other in kept[1:]:

@@ -2,9 +2,9 @@
 
 :mod:`.sum_up` is Sum-Up Rounding (SUR), a greedy rule with a proven error bound;
 :mod:`.cia` is the combinatorial integral approximation (CIA), its optimisation-based
-counterpart with switch limits and dwell times (problem type in :mod:`.cia_problem`, the
-branch-and-bound in :mod:`.cia_bnb` with its incumbents in :mod:`.cia_incumbent`, the MILP in
-:mod:`.cia_milp`).  Both work on arrays of relaxed and binary controls, not on a Problem.
+counterpart with switch limits and dwell times (a package: its front door :mod:`.cia`, private
+modules behind it for the problem type, the rounding search (a branch-and-bound over roundings) with
+its incumbents, and the MILP).  Both work on arrays of relaxed and binary controls, not on a Problem.
 SUR's names are importable from here (``from solvers.rounding import
 sur``); CIA's from :mod:`solvers.cia` or :mod:`solvers.rounding.cia`.
 """

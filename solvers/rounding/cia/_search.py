@@ -1,9 +1,10 @@
-"""CIA by a dedicated branch-and-bound, compiled with numba (:func:`solve_bnb`).
+"""CIA's rounding search: a dedicated branch-and-bound over roundings, compiled with numba (:func:`solve_bnb`,
+``cia[method=bnb]``; not the registered solver ``bnb``, whose branch-and-bound solves NLPs).
 
 Method, bounds and conventions: :mod:`solvers.rounding.cia`; the proofs are in the comments below.
 The compiled search keeps its state in five records (named tuples of arrays: :class:`_Instance`,
-:class:`_Limits`, :class:`_Stack`, :class:`~solvers.rounding.cia_memo.Memo` (the dominance table),
-:class:`_Progress`), allocated by :class:`_Search`; :func:`solve_bnb` runs :func:`_bnb_run` in chunks
+:class:`_Limits`, :class:`_Stack`, :class:`~solvers.rounding.cia._memo.Memo` (the dominance table),
+:class:`_Progress`), allocated by :class:`_Search`; :func:`solve_bnb` runs :func:`_search_run` in chunks
 of nodes from a SUR / threshold-rounding incumbent.
 """
 
@@ -16,13 +17,13 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
-from .cia_check import np_sum, plan_error
-from .cia_filters import build_tables as _build_tables
-from .cia_filters import filter_children, update_state, usage
-from .cia_filters import upper_index as _upper_index
-from .cia_incumbent import incumbent_of_arrays
-from .cia_memo import FIRST_BITS, Memo, grown_memo, max_bits, memo_check_insert, new_memo
-from .cia_problem import DWELL_RTOL, BinApprox, CiaResult, check_limits, make_result, modes_to_w
+from ._check import np_sum, plan_error
+from ._filters import build_tables as _build_tables
+from ._filters import filter_children, update_state, usage
+from ._filters import upper_index as _upper_index
+from ._incumbent import incumbent_of_arrays
+from ._memo import FIRST_BITS, Memo, grown_memo, max_bits, memo_check_insert, new_memo
+from ._problem import DWELL_RTOL, BinApprox, CiaResult, check_limits, make_result, modes_to_w
 
 _CHUNK_NODES = 200_000  # nodes per chunk; time/node limits are checked between chunks
 _ETA_RTOL = 1e-12  # improvements smaller than this times the horizon count as ties
@@ -54,7 +55,7 @@ class _Limits(NamedTuple):
     use_look: bool  # switches are limited: use the look-ahead bound
     cmp_sw: bool  # dominance compares the per-mode switch counts
     cmp_tot: bool  # dominance compares the total switch count
-    extra: bool  # any run-time / mode constraint below is set: filter children (cia_filters)
+    extra: bool  # any run-time / mode constraint below is set: filter children (_filters)
     mindown: np.ndarray  # (M,) minimum down times (zeros: none)
     maxup: np.ndarray  # (M,) maximum up times (inf: none)
     totup: np.ndarray  # (M,) total maximum up times (inf: none)
@@ -81,7 +82,7 @@ class _Stack(NamedTuple):
     up: np.ndarray  # (N+1, M) time spent in mode i so far (only with lim.extra)
     off: np.ndarray  # (N+1, M) time since mode i was switched off (inf: never / current; lim.extra)
     ok: np.ndarray  # (M,) scratch: children allowed by the run-time / mode constraints
-    use: np.ndarray  # (2M+1,) scratch: dominance vector of the new node (cia_filters.usage)
+    use: np.ndarray  # (2M+1,) scratch: dominance vector of the new node (_filters.usage)
 
 
 class _Progress(NamedTuple):
@@ -112,7 +113,7 @@ class _Progress(NamedTuple):
 # because every mode change flips exactly two modes,  sum_i (greedy_i - 1) <= 2 (R - tot).
 # A node violating one of these has no completion with error <= eta and is pruned.  The
 # greedy counts after the first segment only depend on (i, position, segment type) and are
-# tabulated (cnt_off / cnt_on, :func:`solvers.rounding.cia_filters.build_tables`) whenever eta changes;
+# tabulated (cnt_off / cnt_on, :func:`solvers.rounding.cia._filters.build_tables`) whenever eta changes;
 # the first segment is a binary search.
 
 
@@ -142,7 +143,7 @@ def _lookahead_ok(k, c, eta, inst, lim, st, prog):
     return total <= 2 * r_left
 
 
-@njit(cache=True, inline="always")  # called twice: make sure it is inlined (see _bnb_run)
+@njit(cache=True, inline="always")  # called twice: make sure it is inlined (see _search_run)
 def _gen_children(k, inst, lim, st):
     """Children of level k in branching order: allowed modes by decreasing SUR deficit."""
     a, d, smax, rmax, minup, dwell_tol = inst.a, inst.d, lim.smax, lim.rmax, lim.minup, lim.dwell_tol
@@ -200,7 +201,7 @@ def _child_deficits(k, j, a, d, E, peak):
 
 
 @njit(cache=True)
-def _bnb_start(inst, lim, st, prog):
+def _search_start(inst, lim, st, prog):
     """First call of a search: children of the root and, for an initial incumbent, the look-ahead tables."""
     prog.state[3] = 1
     _gen_children(0, inst, lim, st)
@@ -227,7 +228,7 @@ def _new_incumbent(ub, inst, lim, st, prog):
 
 
 @njit(cache=True)
-def _bnb_run(inst, lim, st, memo, prog, budget):
+def _search_run(inst, lim, st, memo, prog, budget):
     """Resume the depth-first search for at most ``budget`` nodes, or until the memo is half full;
     return 1 if stopped early, else 0.  The position (``prog.state``) and incumbent error
     (``prog.eta``) are read and written back."""
@@ -237,7 +238,7 @@ def _bnb_run(inst, lim, st, memo, prog, budget):
     state, eta, filled = prog.state, prog.eta, memo.filled
     m, n = a.shape
     if state[3] == 0:
-        _bnb_start(inst, lim, st, prog)
+        _search_start(inst, lim, st, prog)
     k, nodes, have, ub = state[0], state[1], state[2], eta[0]
     stop = nodes + budget
     while k >= 0 and nodes < stop and filled[0] < filled[1]:  # also stop when the memo is to grow
@@ -292,10 +293,10 @@ def _bnb_run(inst, lim, st, memo, prog, budget):
 
 
 @njit(cache=True)
-def _bnb_resume(inst, lim, st, memo, prog, budget):
-    """:func:`_bnb_run` on the records passed as plain tuples: numba types those several microseconds
+def _search_resume(inst, lim, st, memo, prog, budget):
+    """:func:`_search_run` on the records passed as plain tuples: numba types those several microseconds
     faster per call than named tuples."""
-    return _bnb_run(_Instance(*inst), _Limits(*lim), _Stack(*st), Memo(*memo), _Progress(*prog), budget)
+    return _search_run(_Instance(*inst), _Limits(*lim), _Stack(*st), Memo(*memo), _Progress(*prog), budget)
 
 
 def _new_stack(n: int, m: int, prev: int, extra: bool) -> _Stack:
@@ -399,7 +400,7 @@ class _Search:
         stop = int(self.prog.state[1]) + int(budget)
         inst, lim, stack, prog = tuple(self.inst), tuple(self.lim), tuple(self.stack), tuple(self.prog)
         while True:
-            if _bnb_resume(inst, lim, stack, tuple(self.memo), prog, stop - int(self.prog.state[1])) == 0:
+            if _search_resume(inst, lim, stack, tuple(self.memo), prog, stop - int(self.prog.state[1])) == 0:
                 return 0
             if self.memo.filled[0] < self.memo.filled[1]:
                 return 1

@@ -59,22 +59,24 @@ cover the horizon); then both solvers return ``status == 'infeasible'``, an all-
 
 Solvers
 -------
-The problem type and its result are in :mod:`solvers.rounding.cia_problem`, the branch-and-bound in
-:mod:`solvers.rounding.cia_bnb` (its incumbents in :mod:`solvers.rounding.cia_incumbent`, its dominance
-table in :mod:`solvers.rounding.cia_memo`, the compiled plan checks in :mod:`solvers.rounding.cia_check`),
-the MILP in :mod:`solvers.rounding.cia_milp`; this module is their front door.
-:func:`solve_bnb` is a dedicated depth-first branch-and-bound over the intervals (node at depth
-``k`` = modes fixed on ``0..k-1``; children = mode on interval ``k``, largest SUR deficit
-first), compiled with numba and driven through an explicit per-level stack.  It prunes with
+The problem type and its result are in :mod:`solvers.rounding.cia._problem`, the rounding search
+(a branch-and-bound over roundings, ``method=bnb``) in :mod:`solvers.rounding.cia._search` (its
+incumbents in :mod:`solvers.rounding.cia._incumbent`, its dominance table in
+:mod:`solvers.rounding.cia._memo`, the compiled plan checks in :mod:`solvers.rounding.cia._check`),
+the MILP in :mod:`solvers.rounding.cia._milp`; this module is their front door.
+:func:`solve_bnb` (not the registered solver ``bnb``, which branches over the modes of the relaxed
+NLP: :mod:`solvers.backends.bnb`) is a dedicated depth-first branch-and-bound over the intervals
+(node at depth ``k`` = modes fixed on ``0..k-1``; children = mode on interval ``k``, largest SUR
+deficit first), compiled with numba and driven through an explicit per-level stack.  It prunes with
 
 1. the accumulated error of the prefix (a lower bound of every completion);
 2. a switch-budget look-ahead (only with switch limits): per mode, the fewest ON/OFF segments
    that can cover the rest of the horizon without leaving ``[-eta, eta]`` must fit into the
-   remaining switch budget (proof in the comment above :func:`solvers.rounding.cia_bnb._lookahead_ok`);
+   remaining switch budget (proof in the comment above :func:`solvers.rounding.cia._search._lookahead_ok`);
 3. dominance: two nodes at the same depth with the same current mode and the same deficit
    vector have the same futures, so the one with the smaller prefix error, fewer switches used
    and more dwell time served makes the other redundant (proof above
-   :func:`solvers.rounding.cia_memo.memo_check_insert`; the table of explored nodes starts small
+   :func:`solvers.rounding.cia._memo.memo_check_insert`; the table of explored nodes starts small
    and grows with the search).  With the run-time constraints the
    dominating node must also have a run of the current mode no longer, no more up time in any
    mode and no less down time served (capped at ``D_i``) in any mode.
@@ -82,13 +84,13 @@ first), compiled with numba and driven through an explicit per-level stack.  It 
    fixed ``M`` only polynomially many distinct states remain of the ``M^N`` paths.
 
 Children that break a minimum down, maximum up or total maximum up time, a transition or a
-forbidden mode are never generated (:mod:`solvers.rounding.cia_filters`), so every leaf is feasible;
+forbidden mode are never generated (:mod:`solvers.rounding.cia._filters`), so every leaf is feasible;
 the bounds stay valid because these constraints only shrink the feasible set.  Without them
 the search only tests one flag per node (``_Limits.extra``).
 
 The initial incumbent is the best of SUR (when it satisfies the constraints), dwell-time SUR (with
 dwell times) and a family of constraint-respecting threshold roundings
-(:func:`~solvers.rounding.cia_incumbent.threshold_rounding`), only plans passing
+(:func:`~solvers.rounding.cia._incumbent.threshold_rounding`), only plans passing
 :meth:`BinApprox.is_feasible` (without any, the search starts without an incumbent; it is exact
 either way); all of them run in one compiled call.  Ties within ``1e-12 * sum(dt)`` are not explored, so the
 result is optimal up to ~1e-11 of the horizon.
@@ -110,9 +112,9 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from .cia_bnb import solve_bnb
-from .cia_milp import solve_milp
-from .cia_problem import BinApprox, CiaResult, count_switches
+from ._milp import solve_milp
+from ._problem import BinApprox, CiaResult, count_switches
+from ._search import solve_bnb
 
 __all__ = ["BinApprox", "CiaResult", "solve_bnb", "solve_milp", "cia", "count_switches"]
 

@@ -1,6 +1,6 @@
 """Compiled checks of a CIA plan (a mode per interval): its feasibility and its rounding error.
 
-:func:`plan_feasible` is :meth:`solvers.rounding.cia_problem.BinApprox.is_feasible` for a plan of
+:func:`plan_feasible` is :meth:`solvers.rounding.cia._problem.BinApprox.is_feasible` for a plan of
 mode indices, written for numba so that the incumbent heuristics can test their plans without a
 round trip through Python.  It follows ``is_feasible`` step by step, including how it sums
 durations (:func:`np_sum` is NumPy's pairwise summation, so block lengths agree to the bit), and

@@ -1,4 +1,4 @@
-"""The dominance table of CIA's branch-and-bound (:mod:`solvers.rounding.cia_bnb`): a hash table of
+"""The dominance table of CIA's branch-and-bound (:mod:`solvers.rounding.cia._search`): a hash table of
 explored nodes keyed by (level, current mode, quantised deficits), probed by :func:`memo_check_insert`.
 
 It is a cache: forgetting an entry costs speed, never correctness.  So it starts small
@@ -57,7 +57,7 @@ class Memo(NamedTuple):
 # mode) and min(off_X, D) >= min(off_Y, D) (every mode; capped: once D is served, more is worth
 # nothing; if off_Y >= D - tol then min(off_X, D) >= min(off_Y, D) >= D - tol, so off_X >= D - tol,
 # and below D the uncapped values compare).  These are the entries of the vector built by
-# cia_filters.usage (entries of unset constraints are 0); X dominates iff use_X <= use_Y entrywise.
+# _filters.usage (entries of unset constraints are 0); X dominates iff use_X <= use_Y entrywise.
 
 
 @njit(cache=True)

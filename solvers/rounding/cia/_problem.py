@@ -1,6 +1,6 @@
 """The CIA problem (:class:`BinApprox`: relaxed control, grid and combinatorial constraints), its
-result (:class:`CiaResult`) and switch counting, shared by the branch-and-bound (:mod:`solvers.rounding.cia_bnb`)
-and the MILP (:mod:`solvers.rounding.cia_milp`). Definitions: :mod:`solvers.cia`."""
+result (:class:`CiaResult`) and switch counting, shared by the branch-and-bound (:mod:`solvers.rounding.cia._search`)
+and the MILP (:mod:`solvers.rounding.cia._milp`). Definitions: :mod:`solvers.cia`."""
 
 from __future__ import annotations
 
@@ -13,7 +13,7 @@ from numba import njit
 
 from formulations.problem import mode_changes
 
-from .sum_up import _NEG_TOL, _SUM_TOL, _check_dt, _check_w_rel, is_sos1, rounding_error
+from ..sum_up import _NEG_TOL, _SUM_TOL, _check_dt, _check_w_rel, is_sos1, rounding_error
 
 _UNLIMITED = 1 << 40  # "no switch limit" inside the compiled search (no overflow: counts <= N)
 DWELL_RTOL = 1e-9  # dwell-time tolerance, relative to max(dt)

@@ -10,11 +10,11 @@ Threshold rounding is SUR with hysteresis (switch only when a deficit gap exceed
 that never makes a switch which would break a switch budget, a minimum up time or a run-time /
 mode constraint (it gives up at a dead end); :func:`heuristic_incumbent` keeps the best feasible
 plan over a grid of thresholds.
-A good first incumbent lets :func:`solvers.rounding.cia_bnb.solve_bnb` prune from its first node.
+A good first incumbent lets :func:`solvers.rounding.cia._search.solve_bnb` prune from its first node.
 
 All of it runs in one compiled call (:func:`_best_incumbent`), and it returns exactly the plan of the
 plain loop "every heuristic, every threshold, keep a plan if ``is_feasible`` and strictly better":
-plans are checked by :func:`solvers.rounding.cia_check.plan_feasible` (``is_feasible`` compiled), a
+plans are checked by :func:`solvers.rounding.cia._check.plan_feasible` (``is_feasible`` compiled), a
 threshold rounding stops as soon as its error reaches the incumbent's (it could not replace it), and a
 threshold is skipped when it lies below the smallest gap that made a switch at the last threshold
 tried (it would make the same decisions, hence the same plan).
@@ -28,9 +28,9 @@ import math
 import numpy as np
 from numba import njit
 
-from .cia_check import plan_error, plan_feasible
-from .cia_problem import DWELL_RTOL, BinApprox
-from .sum_up import _TIE_RTOL, _sur_modes
+from ..sum_up import _TIE_RTOL, _sur_modes
+from ._check import plan_error, plan_feasible
+from ._problem import DWELL_RTOL, BinApprox
 
 __all__ = ["dwell_time_sur", "heuristic_incumbent", "threshold_rounding"]
 
@@ -201,7 +201,7 @@ def _unit_thetas(n: int) -> np.ndarray:
 def _best_incumbent(a, d, smax, rmax, minup, prev, tol, extra, kinds, unit_thetas, best):
     """Best of SUR (if feasible), dwell-time SUR and the threshold roundings (``kinds`` = (try the
     thresholds at all, try dwell-time SUR, run-time / mode constraints set)), each only if it passes
-    :func:`~solvers.rounding.cia_check.plan_feasible`.  Writes the modes to ``best``; returns the plan's
+    :func:`~solvers.rounding.cia._check.plan_feasible`.  Writes the modes to ``best``; returns the plan's
     eta as its heuristic computed it (inf: no feasible plan)."""
     thresholds, dwell, use_extra = kinds
     work = _threshold_work(a, d)

@@ -2,7 +2,7 @@
 (minimum down time, maximum up time, total maximum up time, allowed transitions, forbidden modes).
 
 Only called when one of them is set (``_Limits.extra``), so unconstrained searches do no extra
-work.  The per-node state they use lives in the search stack (:class:`solvers.rounding.cia_bnb._Stack`):
+work.  The per-node state they use lives in the search stack (:class:`solvers.rounding.cia._search._Stack`):
 
 * ``run[k]``: length of the current run of ``cur[k]`` within the horizon (a run continuing
   ``w_prev`` counts from ``t = 0``);
@@ -11,7 +11,7 @@ work.  The per-node state they use lives in the search stack (:class:`solvers.ro
   ``i`` is the current mode); with ``w_prev`` a change at ``k = 0`` switches ``w_prev`` off at ``t = 0``.
 
 It also holds the tables of the switch-budget look-ahead (:func:`build_tables`, :func:`upper_index`;
-the bound's proof is in :mod:`solvers.rounding.cia_bnb`).  Conventions: :mod:`solvers.rounding.cia`.
+the bound's proof is in :mod:`solvers.rounding.cia._search`).  Conventions: :mod:`solvers.rounding.cia`.
 """
 
 from __future__ import annotations

@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from .cia_problem import DWELL_RTOL, BinApprox, CiaResult, check_limits, make_result, modes_to_w
+from ._problem import DWELL_RTOL, BinApprox, CiaResult, check_limits, make_result, modes_to_w
 
 # ---------------------------------------------------------------------------
 # model building (highspy modelling API)

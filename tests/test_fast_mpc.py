@@ -487,12 +487,12 @@ def _result(status: str, objective: float, iterations: int, solver: str = ""):
 
 
 def test_a_samples_solver_names_each_nlp_solver_of_its_agents_once_in_agent_order():
-    from solvers.mpc.fast_mpc import MpcResult
+    from solvers.transcription.nlp import NlpResult
 
-    z = np.zeros(1)
+    z = np.zeros((1, 1))
     parts = [_result("ok", 1.0, 3, solver) for solver in ("fatrop", "ipopt", "fatrop")]
-    assert MpcResult("ok", "", z, z, z, 3.0, 9, parts).solver == "fatrop+ipopt"
-    assert MpcResult("ok", "", z, z, z, 1.0, 3, parts[:1]).solver == "fatrop"
+    assert NlpResult.assembled("ok", "", (z, z, z), 3.0, 9, parts).solver == "fatrop+ipopt"
+    assert NlpResult.assembled("ok", "", (z, z, z), 1.0, 3, parts[:1]).solver == "fatrop"
 
 
 @pytest.mark.parametrize(

@@ -108,7 +108,8 @@ class BnbCompiled(RelaxedNlpCompiled):
     def solve(self, x0: np.ndarray, t0_s: float, p: np.ndarray) -> Solution:
         pr, nlp = self.problem, self.nlp
         start = time.perf_counter()
-        guess = None if self._primal is None else nlp.shift(self._primal)
+        x0, p = pr.check_state(x0, "x0"), pr.check_params(p, "p")  # before the guess uses them
+        guess = self._guess(x0, t0_s, p)
         n, nw = pr.n_intervals, pr.nw
         root = nlp.solve(x0, t0_s, p, guess=guess, w_lb=np.zeros((n, nw)), w_ub=np.ones((n, nw)))
         if root.status != "ok":  # infeasible; limit or timeout before any incumbent; else error

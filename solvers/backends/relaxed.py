@@ -3,7 +3,8 @@
 ``cia`` (relaxed NLP, then CIA), ``bnb`` (the NLP at every node of a branch-and-bound) and
 ``bonmin`` (the NLP with discrete modes) derive from :class:`RelaxedNlpCompiled`; their options
 from :class:`RelaxedNlpOptions` or the option groups of :mod:`solvers.options`. ``sur`` solves the
-same NLP through :class:`solvers.mpc.fast_mpc.MpcNlp` (per agent, warm-started for MPC).
+same NLP through :class:`solvers.mpc.fast_mpc.MpcNlp` (per agent, warm-started for MPC). Both, RTI and
+the Pyomo backends warm-start by one path, :meth:`~solvers.transcription.nlp.RelaxedNlp.warm_guess`.
 """
 
 from __future__ import annotations
@@ -125,15 +126,7 @@ class RelaxedNlpCompiled(Compiled):
         warm_start = self.options.warm_start if isinstance(self.options, RelaxedNlpOptions) else "shift"
         if self._primal is None or warm_start == "none":
             return None
-        if warm_start == "previous":
-            guess = self._primal.copy()
-            guess[self.nlp.idx_x[0]] = x0
-            return guess
-        guess = self.nlp.shift(self._primal)
-        if warm_start == "simulate":
-            return self.nlp.simulate(guess, x0, t0_s, p)
-        guess[self.nlp.idx_x[0]] = x0
-        return guess
+        return self.nlp.warm_guess(self._primal, x0, t0_s, p, warm_start)
 
     def solve_relaxed(self, x0: np.ndarray, t0_s: float, p: np.ndarray) -> NlpResult:
         x0, p = self.problem.check_state(x0, "x0"), self.problem.check_params(p, "p")  # before the guess uses them

@@ -52,7 +52,6 @@ from ..transcription.nlp import NlpResult, RelaxedNlp
 from .isolation import run_isolated
 from .nlp_choice import WARMUP_LIMIT_S, Trial, choose_warm_start, clearly_fatrop, decide, run_trial
 from .parallel import PartPool, solve_parts
-from .result import MpcResult
 from .settings import NlpSettings, better, solver_options
 from .shared_shape import SharedShapeNlp
 
@@ -369,13 +368,8 @@ class WarmStartedNlp:
     def _warm_guess(self, x0: np.ndarray, t0_s: float, p: np.ndarray, last: NlpResult, shift: bool) -> np.ndarray:
         """The primal warm start from ``last``: shifted one interval (``shift``), its states simulated
         from x0 (``warm_start=simulate``) or its first state set to x0."""
-        nlp = self.nlp
-        guess = nlp.shift(last.primal) if shift else last.primal.copy()
-        if shift and self.settings.warm_start == "simulate":
-            nlp.simulate(guess, x0, t0_s, p)
-        else:
-            guess[nlp.idx_x[0]] = x0
-        return guess
+        warm_start = "previous" if not shift else "simulate" if self.settings.warm_start == "simulate" else "shift"
+        return self.nlp.warm_guess(last.primal, x0, t0_s, p, warm_start)
 
     def _solve_warm(
         self,
@@ -528,7 +522,7 @@ class MpcNlp:
         for part in self.parts:
             part.reset()
 
-    def solve(self, x0: np.ndarray, t0_s: float, p: np.ndarray) -> MpcResult:
+    def solve(self, x0: np.ndarray, t0_s: float, p: np.ndarray) -> NlpResult:
         """All parts from the same measured state and parameters; x0, p and t0_s are validated here
         (a ProblemError naming the field), before anything is split or solved."""
         pr = self.problem
@@ -551,14 +545,11 @@ class MpcNlp:
         """The centralized NLP's parameters: ``p``, then the problem's lifted numbers (if any)."""
         return np.concatenate([p, self.constants]) if self.constants.size else p
 
-    def _assemble(self, results: list[NlpResult]) -> MpcResult:
+    def _assemble(self, results: list[NlpResult]) -> NlpResult:
         """One result of the whole problem from its agents' results (in the order of the parts)."""
         pr, n = self.problem, self.problem.n_intervals
         if not self.subproblems:
-            res = results[0]
-            return MpcResult(
-                res.status, res.return_status, res.x, res.w, res.u, res.objective, res.iterations, [res], res.end_time_s
-            )
+            return results[0]
         x, w, u = np.empty((n + 1, pr.nx)), np.empty((n, pr.nw)), np.empty((n, pr.nu))
         objective, iterations, status, messages = 0.0, 0, "ok", []
         for sub, res in zip(self.subproblems, results):
@@ -570,16 +561,16 @@ class MpcNlp:
             if res.status != "ok":
                 messages.append(f"{sub.agent.name}: {res.return_status}")
         return_status = "; ".join(messages) or results[0].return_status
-        return MpcResult(status, return_status, x, w, u, objective, iterations, results)
+        return NlpResult.assembled(status, return_status, (x, w, u), objective, iterations, results)
 
-    def solve_fixed(self, x0: np.ndarray, t0_s: float, p: np.ndarray, w: np.ndarray, relaxed: MpcResult) -> MpcResult:
+    def solve_fixed(self, x0: np.ndarray, t0_s: float, p: np.ndarray, w: np.ndarray, relaxed: NlpResult) -> NlpResult:
         """The continuous controls re-solved with the modes fixed to the binary plan ``w`` (N x nw), per
         agent from its relaxed solution in ``relaxed`` (in this process: a pool's workers keep the
         relaxed warm starts). An RTI part re-solves with its converged solver."""
         x0 = np.asarray(x0, float)
         if not self.subproblems:
             part = getattr(self.parts[0], "converged", self.parts[0])
-            return self._assemble([part.solve_fixed(x0, t0_s, self._with_constants(p), w, relaxed.parts[0])])
+            return self._assemble([part.solve_fixed(x0, t0_s, self._with_constants(p), w, relaxed)])
         results = []
         for part, sub, res in zip(self.parts, self.subproblems, relaxed.parts):
             part = getattr(part, "converged", part)

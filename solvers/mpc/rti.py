@@ -115,8 +115,7 @@ class RtiNlp:
         if last is None or self.settings.warm_start == "none":
             res = self.converged.solve(x0, t0_s, p)
         else:
-            guess = nlp.shift(last.primal)
-            guess[nlp.idx_x[0]] = x0
+            guess = nlp.warm_guess(last.primal, x0, t0_s, p)
             lam_x, lam_g = nlp.shift_duals(last.lam_x, last.lam_g)
             params = nlp.parameters(x0, t0_s, p)
             start = time.perf_counter()

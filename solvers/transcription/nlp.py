@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import functools
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import casadi as ca
@@ -89,6 +89,44 @@ class NlpResult:
     end_time_s: float = float("nan")  # the horizon length T (free-end-time problems), else NaN
     solver: str = ""
     """The nlpsol plugin that produced it (``ipopt``, ``fatrop``, ...; ``rti``: a real-time iteration's step)."""
+    parts: list[NlpResult] = field(default_factory=list)
+    """The agents' results a decomposed sample was assembled from (:meth:`assembled`); empty for one NLP."""
+
+    @classmethod
+    def assembled(
+        cls,
+        status: str,
+        return_status: str,
+        trajectories: tuple[np.ndarray, np.ndarray, np.ndarray],
+        objective: float,
+        iterations: int,
+        parts: list[NlpResult],
+    ) -> NlpResult:
+        """The whole problem's result of one sample from its agents' ``parts`` and their joined
+        trajectories (x, w, u): no primal vector or multipliers of its own (each part has its own),
+        the parts' solve time summed, and ``solver`` the parts' NLP solvers in agent order, each
+        once, joined by ``+`` (``fatrop+ipopt`` when the fallback solved some agents)."""
+        x, w, u = trajectories
+        empty = np.zeros(0)
+        solver = "+".join(dict.fromkeys(part.solver for part in parts if part.solver))
+        solve_s = float(sum(part.solve_s for part in parts))
+        s = np.zeros((x.shape[0], 0))
+        return cls(
+            status,
+            return_status,
+            x,
+            w,
+            u,
+            s,
+            objective,
+            iterations,
+            solve_s,
+            empty,
+            empty,
+            empty,
+            solver=solver,
+            parts=parts,
+        )
 
 
 def plugin_name(solver: ca.Function) -> str:
@@ -408,6 +446,22 @@ class RelaxedNlp:
     def shift(self, primal: np.ndarray) -> np.ndarray:
         """Move a solution one interval ahead (the last interval and node are repeated)."""
         return primal[self._shift_order[0]]
+
+    def warm_guess(
+        self, primal: np.ndarray, x0: np.ndarray, t0_s: float, p: np.ndarray, warm_start: str = "shift"
+    ) -> np.ndarray:
+        """The primal warm start of the next solve from the last solution ``primal``, the one path
+        every backend warm-starts by: shifted one interval ahead (``shift``), its states also
+        simulated from the measured state x0 (``simulate``: :meth:`simulate`), or unshifted
+        (``previous``); the first node is x0. A new array (``primal`` is not changed)."""
+        if warm_start == "previous":
+            guess = primal.copy()
+        else:
+            guess = self.shift(primal)
+            if warm_start == "simulate":
+                return self.simulate(guess, x0, t0_s, p)
+        guess[self.idx_x[0]] = x0
+        return guess
 
     def shift_duals(self, lam_x: np.ndarray, lam_g: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The multipliers of a solution moved one interval ahead, like :meth:`shift` moves the primal:

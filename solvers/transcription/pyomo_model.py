@@ -479,8 +479,7 @@ class PyomoCompiled(Compiled):
             return self._empty("infeasible", f"{self.label}: a constraint without variables is violated")
         warm = None
         if self._primal is not None:
-            warm = self.nlp.shift(self._primal)
-            warm[self.nlp.idx_x[0]] = params[: self.problem.nx]
+            warm = self.nlp.warm_guess(self._primal, params[: self.problem.nx], t0_s, p)
         try:
             results = self._run(warm)
         except Exception as exc:  # noqa: BLE001 - a solver failure is an error row, not a crash

@@ -1,4 +1,4 @@
-"""The type check of pyproject.toml's [tool.mypy] files (formulations/, solvers/base.py, solvers/registry.py)."""
+"""The type check of pyproject.toml's [tool.mypy] files (formulations/, solvers/)."""
 
 import importlib.util
 import subprocess

@@ -70,9 +70,9 @@ def relaxation_is_convex(nlp: RelaxedNlp) -> bool:
 class _ModeNode:
     bound: float
     order: int
-    w_lb: np.ndarray = None
-    w_ub: np.ndarray = None
-    result: NlpResult = None
+    w_lb: np.ndarray
+    w_ub: np.ndarray
+    result: NlpResult
 
 
 class BnbCompiled(RelaxedNlpCompiled):
@@ -180,7 +180,7 @@ class _ModeSearch:
         self.heap: list[_ModeNode] = []
         self.nodes, self.limited = 2, False  # the root and the rounded incumbent
         self._counter = itertools.count()
-        self.trace: list[list[float]] = []
+        self.trace: list[list[float | None]] = []
         """[t_s, incumbent, bound] whenever the incumbent or the bound changed (see the module)."""
         self._bound = -np.inf
 

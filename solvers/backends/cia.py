@@ -46,10 +46,14 @@ class CiaOptions(RelaxedNlpOptions):
 
 
 class CiaCompiled(RelaxedNlpCompiled):
+    """The relaxed NLP (warm-started), then CIA per SOS1 group, then the controls re-solved with the modes fixed."""
+
+    options: CiaOptions
+
     def __init__(self, problem: Problem, options: CiaOptions):
         super().__init__(problem, options, solver_options=ipopt_options(options, options.time_limit_s))
         self._previous: np.ndarray | None = None  # mode applied before the horizon, per group
-        self._anytime: list[list[list[float | None]]] = []  # per group, the rounding's trace
+        self._anytime: list[tuple[float, list[list[float | None]]]] = []  # per group: (its time, the rounding's trace)
 
     def reset(self) -> None:
         super().reset()
@@ -112,7 +116,8 @@ class CiaCompiled(RelaxedNlpCompiled):
             with quiet_native_output():  # HiGHS prints a banner on stdout
                 res = cia(rel.T, dt_s, max_total_switches=self._limit(g), w_prev=prev, method=opts.method, **rules[g])
             if res.anytime:
-                self._anytime.append([[v if math.isfinite(v) else None for v in step] for step in res.anytime])
+                trace = [[v if math.isfinite(v) else None for v in step] for step in res.anytime]
+                self._anytime.append((res.anytime[-1][0], trace))
             if not np.isfinite(res.w).all():
                 return np.full_like(w_rel, np.nan), np.inf, res.status
             w[:, sl] = res.w.T
@@ -159,7 +164,7 @@ class CiaCompiled(RelaxedNlpCompiled):
             iterations=res.iterations,
             message=message,
             end_time_s=end_time_s,
-            extra={"anytime": json.dumps(max(self._anytime, key=lambda t: t[-1][0]))} if self._anytime else {},
+            extra={"anytime": json.dumps(max(self._anytime, key=lambda t: t[0])[1])} if self._anytime else {},
         )
 
 

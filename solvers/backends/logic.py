@@ -14,6 +14,7 @@ import inspect
 
 import numpy as np
 
+from formulations.parts import RuleSupervisor
 from formulations.problem import Problem
 
 from ..base import Capabilities, Compiled, Solution, Solver, SolverError
@@ -28,9 +29,10 @@ def rule_takes_memory(rule) -> bool:
 
 
 class LogicCompiled(Compiled):
-    def __init__(self, problem: Problem):
+    def __init__(self, problem: Problem, rule: RuleSupervisor):
         super().__init__(problem)
-        self._stateful = rule_takes_memory(problem.rule)
+        self._rule = rule
+        self._stateful = rule_takes_memory(rule)
         self._memory: dict = {}
 
     def reset(self) -> None:
@@ -40,9 +42,9 @@ class LogicCompiled(Compiled):
         pr = self.problem
         x0, p = pr.check_state(x0), pr.check_params(p)
         if self._stateful:
-            modes = pr.rule(pr, x0, p, t0_s, memory=self._memory)
+            modes = self._rule(pr, x0, p, t0_s, memory=self._memory)
         else:
-            modes = pr.rule(pr, x0, p, t0_s)
+            modes = self._rule(pr, x0, p, t0_s)
         w = pr.modes_to_w(modes)
         return Solution("ok", np.tile(w, (pr.n_intervals, 1)), np.tile(pr.u_init, (pr.n_intervals, 1)))
 
@@ -58,4 +60,4 @@ class LogicSolver(Solver):
     def compile(self, problem: Problem) -> Compiled:
         if problem.rule is None:
             raise SolverError(f"logic: problem {problem.name!r} has no rule supervisor")
-        return LogicCompiled(problem)
+        return LogicCompiled(problem, problem.rule)

@@ -81,7 +81,8 @@ def _rank(res: NlpResult) -> tuple[bool, float]:
 
 def _merge(modes: np.ndarray, durations_s: np.ndarray, keep: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The stages kept (their mode rows and durations), neighbours with the same modes merged."""
-    rows, lengths = [], []
+    rows: list[np.ndarray] = []
+    lengths: list[float] = []
     for mode, duration in zip(modes[keep], durations_s[keep]):
         if rows and np.array_equal(rows[-1], mode):
             lengths[-1] += duration

@@ -184,9 +184,10 @@ class SurCompiled(Compiled):
             eta *= res.end_time_s / self.problem.horizon_s
         status, message = res.status, "" if res.status == "ok" else f"{solver}: {res.return_status}"
         u, x, objective, end_time_s = res.u, res.x, float("nan"), res.end_time_s
+        iterations = res.iterations
         if self.problem.nu:  # the controls re-solved with the rounded modes fixed (as cia does)
             fixed = self.mpc.solve_fixed(x0, t0_s, p, w, res)
-            extra["nlp_iterations"] = res.iterations + fixed.iterations
+            iterations = extra["nlp_iterations"] = res.iterations + fixed.iterations
             if np.isfinite(fixed.u).all():
                 u, x, objective, end_time_s = fixed.u, fixed.x, fixed.objective, fixed.end_time_s
             if fixed.status != "ok" and status == "ok":
@@ -200,7 +201,7 @@ class SurCompiled(Compiled):
             objective=objective,
             relaxed_objective=res.objective,
             eta=eta,
-            iterations=extra["nlp_iterations"],
+            iterations=iterations,
             message=message,
             extra=extra,
             end_time_s=end_time_s,
@@ -261,7 +262,7 @@ class SurSolver(Solver):
         """``workers=auto`` solves on at most ``cores`` processes (via :data:`WORKERS_ENV`)."""
         env.setdefault(WORKERS_ENV, str(cores))
 
-    def compile(self, problem: Problem) -> Compiled:
+    def compile(self, problem: Problem) -> SurCompiled:
         if problem.nu and self.options.rti:
             raise SolverError("sur: rti=true takes one SQP step per sample; with continuous controls use rti=false")
         return SurCompiled(problem, self.options)

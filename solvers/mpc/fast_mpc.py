@@ -37,8 +37,10 @@ from __future__ import annotations
 import warnings
 from collections.abc import Callable
 from dataclasses import replace
+from pathlib import Path
 from typing import Any
 
+import casadi as ca
 import numpy as np
 
 from formulations.decompose import SubProblem, decomposition_or_reason
@@ -67,7 +69,10 @@ class WarmStartedNlp:
         """Which NLP solver ``nlp=auto`` chose, and why (empty unless auto; :mod:`solvers.mpc.nlp_choice`)."""
         self.warm_choice = ""
         """Which warm start ``warm_start=auto`` chose, and why (empty unless auto)."""
-        self._library, self._made, self._by_start, self._last = None, {}, {}, None
+        self._library: Path | None = None
+        self._made: dict[tuple[str, str], ca.Function] = {}
+        self._by_start: dict[tuple[Path | None, NlpSettings, str], ca.Function] = {}
+        self._last: NlpResult | None = None
         self.cold_sample = True
         """Whether the last :meth:`solve` was a cold one (the first after reset, or no warm start)."""
         self.fallback = None
@@ -162,7 +167,7 @@ class WarmStartedNlp:
         cut = settings.nlp == "fatrop" and 0 < settings.fatrop_budget_iter < settings.max_iter
         self._budgeted = replace(settings, max_iter=settings.fatrop_budget_iter) if cut else None
 
-    def _create_solvers(self, library) -> None:
+    def _create_solvers(self, library: Path | None) -> None:
         """Use ``library`` (compiled C, or None: interpreted) for the solvers of :data:`STARTS`: the
         cold one now (it is the code source of jit and where fatrop checks the structure), the
         others on first use (warm_up, at compile time), so that a compile to C builds no
@@ -433,7 +438,7 @@ class MpcNlp:
         measured = {name: getattr(first, name) for name in ("nlp", "warm_start") if getattr(settings, name) == "auto"}
         if measured and len(problems) > 1:  # measured on the first agent, used for all
             settings = replace(settings, **measured)
-            note = f"{self.subproblems[0].agent.name}'s measured choice, for every agent"
+            note = f"{(self.subproblems or [])[0].agent.name}'s measured choice, for every agent"
         shapes = [s.shape for s in self.subproblems] if self.subproblems else [-1]
         bases = {shapes[0]: self.parts[0]} if share and part_factory is None and shapes[0] >= 0 else {}
         for shape, pr in zip(shapes[1:], problems[1:]):
@@ -444,10 +449,11 @@ class MpcNlp:
             if share and part_factory is None and shape >= 0:
                 bases[shape] = self.parts[-1]
         for name in ("choice", "warm_choice"):
-            if len(self.parts) > 1 and getattr(getattr(self.parts[0], "converged", self.parts[0]), name, ""):
+            said: str = getattr(getattr(self.parts[0], "converged", self.parts[0]), name, "")
+            if len(self.parts) > 1 and said:
                 for part in self.parts[1:]:
                     setattr(getattr(part, "converged", part), name, note)
-        self.jit_note = self._compile_to_c(settings.jit)
+        self.jit_note = self._compile_to_c(jit_c.jit_mode(settings.jit))
         """Why the NLP functions run interpreted ("" when compiled to C)."""
         for part in self.parts:
             part.warm_up()
@@ -468,7 +474,7 @@ class MpcNlp:
             self.centralized_reason = reason or ("" if self.subproblems else "a single agent")
         if lift is None:  # one problem per library that would be built
             libraries = list({s.shape: s.problem for s in self.subproblems}.values()) if self.subproblems else [problem]
-            lift = jit_c.may_compile(settings.jit, libraries, settings.integrator, settings.substeps)
+            lift = jit_c.may_compile(jit_c.jit_mode(settings.jit), libraries, settings.integrator, settings.substeps)
         self.constants = np.zeros(0)
         """The numbers lifted out of the centralized problem's expressions, appended to p at every solve."""
         if self.subproblems and subs is not None:

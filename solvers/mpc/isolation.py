@@ -71,7 +71,7 @@ def run_isolated(compute: Callable[[], Any], limit_s: float) -> Outcome:
 
 def _read_until(fd: int, deadline: float) -> tuple[bytes, bool]:
     """Everything written to ``fd`` until its end, and whether the end came before ``deadline``."""
-    chunks = []
+    chunks: list[bytes] = []
     while (left := deadline - time.monotonic()) > 0:
         ready, _, _ = select.select([fd], [], [], left)
         if not ready:

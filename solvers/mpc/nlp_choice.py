@@ -127,8 +127,11 @@ class Trial:
 
 
 def _timed(solve, repeats: int = 1) -> tuple[NlpResult, float]:
-    best_ms, result = np.inf, None
-    for _ in range(repeats):
+    """The last of ``repeats`` (at least one) solves, and the best time of them in ms."""
+    start = time.perf_counter()
+    result = solve()
+    best_ms = 1e3 * (time.perf_counter() - start)
+    for _ in range(repeats - 1):
         start = time.perf_counter()
         result = solve()
         best_ms = min(best_ms, 1e3 * (time.perf_counter() - start))

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import time
 import warnings
+from typing import Any
 
 import casadi as ca
 import numpy as np
@@ -27,7 +28,7 @@ from ..transcription.jit import JitWarning
 from ..transcription.nlp import NlpResult
 from .fast_mpc import NlpSettings, WarmStartedNlp
 
-QP_OPTIONS = {
+QP_OPTIONS: dict[str, dict[str, Any]] = {
     "osqp": {
         "osqp": {"verbose": False, "eps_abs": 1e-7, "eps_rel": 1e-7, "max_iter": 10000},
         "warm_start_primal": True,

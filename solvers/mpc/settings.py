@@ -148,7 +148,7 @@ def solver_options(settings: NlpSettings, start: str) -> dict:
     tol = settings.warm_tol if start != "cold" and settings.warm_tol > 0 else settings.tol
     max_iter = settings.warm_max_iter if start == "warm" else settings.max_iter
     if settings.nlp == "ipopt":
-        ipopt = {"max_iter": max_iter, "tol": tol, "max_wall_time": settings.time_limit_s}
+        ipopt: dict[str, float | str] = {"max_iter": max_iter, "tol": tol, "max_wall_time": settings.time_limit_s}
         if warm and settings.warm_duals:
             ipopt.update(
                 warm_start_init_point="yes",
@@ -160,7 +160,7 @@ def solver_options(settings: NlpSettings, start: str) -> dict:
                 warm_start_mult_bound_push=WARM_BOUND_PUSH,
             )
         return {"ipopt": ipopt}
-    fatrop = {"max_iter": max_iter, "tolerance": tol}
+    fatrop: dict[str, float] = {"max_iter": max_iter, "tolerance": tol}
     if warm and settings.warm_duals:
         fatrop.update(mu_init=settings.mu_init, bound_push=WARM_BOUND_PUSH, bound_frac=WARM_BOUND_PUSH)
     return {"fatrop": fatrop}

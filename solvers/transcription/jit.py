@@ -196,7 +196,7 @@ def _generate(solver: ca.Function, stem: str, workdir: Path, compiler: str) -> _
     finally:
         os.chdir(cwd)
     path = workdir / f"{stem}.c"
-    key = hashlib.sha256("\n".join([path.read_text(), " ".join(JIT_FLAGS), ca.__version__, compiler]).encode())
+    key = hashlib.sha256("\n".join([path.read_text(), " ".join(JIT_FLAGS), ca.CasadiMeta.version(), compiler]).encode())
     return _Source(path, cache_dir() / f"{stem}_{key.hexdigest()[:20]}.so")
 
 

@@ -316,7 +316,7 @@ class RelaxedNlp:
         node0_hard = _node0_mask(pr)
         rows = _Rows()
         weights = ca.DM(pr.slack_weights)
-        objective = 0
+        objective = ca.SX(0.0)
         for k in range(n + 1):
             tk, dt = times[k], durations[min(k, n - 1)]
             uk = us[min(k, n - 1)]
@@ -621,6 +621,8 @@ class RelaxedNlp:
 
     def _call(self) -> BufferedCall:
         """The buffered call of the current ``self.solver`` (made on its first solve, then kept)."""
+        if self.solver is None:
+            raise RuntimeError("the NLP has no solver attached (attach_solver)")
         call = self._calls.get(id(self.solver))
         if call is None or call.solver is not self.solver:
             call = self._calls[id(self.solver)] = BufferedCall(self.solver)

@@ -370,7 +370,7 @@ def build_model(nlp: Any, lift_min_size: int = LIFT_MIN_SIZE) -> PyomoNlp:
     rows = tr.outputs[1]
     lbg, ubg = np.asarray(nlp.lbg, float), np.asarray(nlp.ubg, float)
     constraint_of_row: list[int | None] = []
-    exprs = []
+    exprs: list[Any] = []  # Pyomo expressions (untyped)
     for i, body in enumerate(rows):
         if _is_number(body) or not body.is_potentially_variable():
             constraint_of_row.append(None)

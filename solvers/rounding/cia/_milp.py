@@ -96,9 +96,10 @@ def _setup_error_bounds(model: _Model, problem: BinApprox) -> None:
             h.addConstr(acc - eta <= float(cum[i, k]))  # sum w dt - C <= eta
 
 
-def _setup_switch_indicators(model: _Model) -> None:
-    """``s[i, k] >= |w[i, k] - w[i, k-1]|`` (two rows) for ``k = k_first..N-1``, ``w[:, -1] = w_prev``."""
-    h, w, s = model.h, model.w, model.s
+def _setup_switch_indicators(model: _Model, s: Any) -> None:
+    """``s[i, k] >= |w[i, k] - w[i, k-1]|`` (two rows) for ``k = k_first..N-1``, ``w[:, -1] = w_prev``
+    (``s``: the model's switch indicators)."""
+    h, w = model.h, model.w
     for i in range(w.shape[0]):
         for c, k in enumerate(range(model.k_first, w.shape[1])):
             before = model.before(i, k)
@@ -106,19 +107,19 @@ def _setup_switch_indicators(model: _Model) -> None:
             h.addConstr(s[i, c] + w[i, k] - before >= 0.0)
 
 
-def _setup_max_switches(model: _Model, max_switches: np.ndarray) -> None:
+def _setup_max_switches(model: _Model, s: Any, max_switches: np.ndarray) -> None:
     """Switches of mode i (ON or OFF): ``sum_k s[i, k] <= S_i``."""
-    for i in range(model.s.shape[0]):
-        model.h.addConstr(model.h.qsum(model.s[i]) <= float(max_switches[i]))
+    for i in range(s.shape[0]):
+        model.h.addConstr(model.h.qsum(s[i]) <= float(max_switches[i]))
 
 
-def _setup_max_total_switches(model: _Model, max_total: int) -> None:
+def _setup_max_total_switches(model: _Model, s: Any, max_total: int) -> None:
     """Mode changes: ``sum_{i,k} s[i, k] <= 2 R`` (one change switches one mode off and one on)."""
-    if model.s.size:
-        model.h.addConstr(model.s.sum() <= 2.0 * max_total)
+    if s.size:
+        model.h.addConstr(s.sum() <= 2.0 * max_total)
 
 
-def _setup_min_up_times(model: _Model, problem: BinApprox) -> None:
+def _setup_min_up_times(model: _Model, problem: BinApprox, min_up_time: np.ndarray) -> None:
     """A block switched on at s covers its dwell window: ``w[i, s] - w[i, s-1] <= w[i, j]``.
 
     At ``s = 0``, ``w[i, -1]`` is ``[i == w_prev]``, 0 without ``w_prev`` (the first block counts
@@ -128,15 +129,15 @@ def _setup_min_up_times(model: _Model, problem: BinApprox) -> None:
     tol = DWELL_RTOL * float(problem.dt.max())
     rows = []
     for i in range(problem.n_modes):
-        if problem.min_up_time[i] <= 0:
+        if min_up_time[i] <= 0:
             continue
-        for s, window in enumerate(_dwell_windows(problem.dt, float(problem.min_up_time[i]), tol)):
+        for s, window in enumerate(_dwell_windows(problem.dt, float(min_up_time[i]), tol)):
             switched_on = w[i, s] - model.before(i, s)
             rows += [switched_on - w[i, int(j)] <= 0.0 for j in window]
     _add_distinct_rows(model.h, rows)
 
 
-def _setup_min_down_times(model: _Model, problem: BinApprox) -> None:
+def _setup_min_down_times(model: _Model, problem: BinApprox, min_down_time: np.ndarray) -> None:
     """A mode switched off at s stays off on its down window: ``w[i, s-1] - w[i, s] <= 1 - w[i, j]``.
 
     The window of ``s`` is that of the dwell rows (intervals j > s with ``sum dt[s..j-1] < D_i - tol``).
@@ -146,9 +147,9 @@ def _setup_min_down_times(model: _Model, problem: BinApprox) -> None:
     tol = DWELL_RTOL * float(problem.dt.max())
     rows = []
     for i in range(problem.n_modes):
-        if problem.min_down_time[i] <= 0:
+        if min_down_time[i] <= 0:
             continue
-        for s, window in enumerate(_dwell_windows(problem.dt, float(problem.min_down_time[i]), tol)):
+        for s, window in enumerate(_dwell_windows(problem.dt, float(min_down_time[i]), tol)):
             if s == 0 and model.w_prev[i] == 0:
                 continue  # nothing was on before t = 0
             switched_off = model.before(i, s) - w[i, s]
@@ -156,7 +157,7 @@ def _setup_min_down_times(model: _Model, problem: BinApprox) -> None:
     _add_distinct_rows(model.h, rows)
 
 
-def _setup_max_up_times(model: _Model, problem: BinApprox) -> None:
+def _setup_max_up_times(model: _Model, problem: BinApprox, max_up_time: np.ndarray) -> None:
     """Every window s..e of total length > U_i + tol (the shortest from each s) has an interval off
     mode i: ``sum_{j=s}^{e} w[i, j] <= e - s``.  A run continuing ``w_prev`` counts from t = 0."""
     w, dt = model.w, problem.dt
@@ -164,7 +165,7 @@ def _setup_max_up_times(model: _Model, problem: BinApprox) -> None:
     cum = np.concatenate([[0.0], np.cumsum(dt)])
     rows = []
     for i in range(problem.n_modes):
-        limit = float(problem.max_up_time[i])
+        limit = float(max_up_time[i])
         if not math.isfinite(limit):
             continue
         for s in range(problem.n_intervals):
@@ -174,12 +175,12 @@ def _setup_max_up_times(model: _Model, problem: BinApprox) -> None:
     _add_distinct_rows(model.h, rows)
 
 
-def _setup_total_max_up_times(model: _Model, problem: BinApprox) -> None:
+def _setup_total_max_up_times(model: _Model, problem: BinApprox, total_max_up_time: np.ndarray) -> None:
     """Time in mode i: ``sum_k dt_k w[i, k] <= T_i + tol``."""
     tol = DWELL_RTOL * float(problem.dt.max())
     rows = []
     for i in range(problem.n_modes):
-        limit = float(problem.total_max_up_time[i])
+        limit = float(total_max_up_time[i])
         if math.isfinite(limit):
             rows.append(model.h.qsum(float(dt) * model.w[i, k] for k, dt in enumerate(problem.dt)) <= limit + tol)
     _add_distinct_rows(model.h, rows)
@@ -228,19 +229,19 @@ def _build_model(h: Any, problem: BinApprox) -> _Model:
     _setup_sos1(model)
     _setup_error_bounds(model, problem)
     if model.s is not None:
-        _setup_switch_indicators(model)
+        _setup_switch_indicators(model, model.s)
         if problem.max_switches is not None:
-            _setup_max_switches(model, problem.max_switches)
+            _setup_max_switches(model, model.s, problem.max_switches)
         if problem.max_total_switches is not None:
-            _setup_max_total_switches(model, problem.max_total_switches)
+            _setup_max_total_switches(model, model.s, problem.max_total_switches)
     if problem.min_up_time is not None:
-        _setup_min_up_times(model, problem)
+        _setup_min_up_times(model, problem, problem.min_up_time)
     if problem.min_down_time is not None:
-        _setup_min_down_times(model, problem)
+        _setup_min_down_times(model, problem, problem.min_down_time)
     if problem.max_up_time is not None:
-        _setup_max_up_times(model, problem)
+        _setup_max_up_times(model, problem, problem.max_up_time)
     if problem.total_max_up_time is not None:
-        _setup_total_max_up_times(model, problem)
+        _setup_total_max_up_times(model, problem, problem.total_max_up_time)
     if problem.allowed_transitions is not None:
         _setup_allowed_transitions(model, problem.allowed_transitions)
     if problem.forbidden_modes is not None:

@@ -7,6 +7,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numba import njit
@@ -85,15 +86,16 @@ class BinApprox:
         if n is None:
             self.max_switches = None
             return self
+        vals: list[Any] | None
         if _is_int(n):
-            vals = [int(n)] * self.n_modes
+            vals = [n] * self.n_modes
         else:
             try:
                 vals = list(n)  # type: ignore[arg-type]
             except TypeError:
                 vals = None
-            if vals is None or len(vals) != self.n_modes or not all(_is_int(v) for v in vals):
-                raise ValueError(f"max_switches must be an integer or a sequence of {self.n_modes} integers, got {n!r}")
+        if vals is None or len(vals) != self.n_modes or not all(_is_int(v) for v in vals):
+            raise ValueError(f"max_switches must be an integer or a sequence of {self.n_modes} integers, got {n!r}")
         if any(v < 0 for v in vals):
             raise ValueError(f"max_switches must be nonnegative, got {n!r}")
         self.max_switches = np.array([int(v) for v in vals], dtype=np.int64)
@@ -129,8 +131,7 @@ class BinApprox:
             arr = np.asarray(value)
         except (TypeError, ValueError):
             arr = None
-        ok = arr is not None and arr.shape == shape and (arr.dtype == bool or np.issubdtype(arr.dtype, np.number))
-        if not ok:
+        if arr is None or arr.shape != shape or not (arr.dtype == bool or np.issubdtype(arr.dtype, np.number)):
             raise ValueError(f"{name} must be a boolean array of shape {shape}, got {value!r}")
         if arr.dtype != bool and not np.all((arr == 0) | (arr == 1)):
             raise ValueError(f"{name} must hold booleans (or 0/1), got {value!r}")

@@ -11,6 +11,7 @@ docstring under it. Every group checks its fields in ``__post_init__`` and then 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 from formulations.problem import INTEGRATORS
 
@@ -18,6 +19,7 @@ __all__ = [
     "CheckedOptions",
     "DiscretisationOptions",
     "IpoptOptions",
+    "mip_solve_arguments",
     "MipGapOptions",
     "TimeLimitOptions",
     "check_integrator_option",
@@ -105,3 +107,17 @@ class MipGapOptions(CheckedOptions):
         if not (self.gap >= 0 and self.abs_gap >= 0):  # NaN refused too
             raise ValueError(f"gap and abs_gap must be >= 0, got {self.gap!r} and {self.abs_gap!r}")
         super().__post_init__()
+
+
+def mip_solve_arguments(gap: MipGapOptions, time_limit_s: float, solver_options: dict[str, Any]) -> dict[str, Any]:
+    """The keyword arguments of one ``pyomo.contrib.solver`` solve of a mixed-integer solver: its time
+    limit and gaps, the solver's own ``solver_options``, and the results left unloaded and unraised
+    (the backend reads the status and loads a solution itself)."""
+    return dict(
+        time_limit=time_limit_s,
+        rel_gap=gap.gap,
+        abs_gap=gap.abs_gap,
+        load_solutions=False,
+        raise_exception_on_nonoptimal_result=False,
+        solver_options=solver_options,
+    )

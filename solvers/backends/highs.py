@@ -16,7 +16,7 @@ import numpy as np
 from formulations.problem import Problem
 
 from ..base import Availability, Capabilities, Compiled, Solver, SolverError
-from ..options import DiscretisationOptions, MipGapOptions, TimeLimitOptions
+from ..options import DiscretisationOptions, MipGapOptions, TimeLimitOptions, mip_solve_arguments
 from ..transcription.nlp import RelaxedNlp
 from ..transcription.pyomo_model import PyomoCompiled, build_model, describe_nonlinearity, linearity
 
@@ -39,15 +39,7 @@ class HighsCompiled(PyomoCompiled):
 
     def _run(self, warm: np.ndarray | None) -> Any:
         o = self.options
-        return self.solver.solve(
-            self.pyomo.model,
-            time_limit=o.time_limit_s,
-            rel_gap=o.gap,
-            abs_gap=o.abs_gap,
-            load_solutions=False,
-            raise_exception_on_nonoptimal_result=False,
-            solver_options={"output_flag": False},
-        )
+        return self.solver.solve(self.pyomo.model, **mip_solve_arguments(o, o.time_limit_s, {"output_flag": False}))
 
     def _nodes(self, results: Any) -> int:
         try:

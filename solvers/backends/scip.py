@@ -20,7 +20,7 @@ import numpy as np
 from formulations.problem import Problem
 
 from ..base import Availability, Capabilities, Compiled, Solver, SolverError
-from ..options import DiscretisationOptions, MipGapOptions, TimeLimitOptions
+from ..options import DiscretisationOptions, MipGapOptions, TimeLimitOptions, mip_solve_arguments
 from ..transcription.nlp import RelaxedNlp
 from ..transcription.pyomo_model import SCIP_UNSUPPORTED, PyomoCompiled, build_model
 
@@ -63,14 +63,7 @@ class ScipCompiled(PyomoCompiled):
         solver_options: dict[str, Any] = {"numerics/feastol": o.feastol}
         if o.node_limit:
             solver_options["limits/nodes"] = o.node_limit
-        kwargs: dict[str, Any] = dict(
-            time_limit=o.time_limit_s,
-            rel_gap=o.gap,
-            abs_gap=o.abs_gap,
-            load_solutions=False,
-            raise_exception_on_nonoptimal_result=False,
-            solver_options=solver_options,
-        )
+        kwargs = mip_solve_arguments(o, o.time_limit_s, solver_options)
         if o.warm_start and warm is not None:
             m, nlp = self.pyomo.model, self.nlp
             for i in np.asarray(nlp.idx_w).reshape(-1):

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Iterator
 from dataclasses import dataclass
 from typing import Any
 
@@ -119,21 +120,26 @@ def _setup_max_total_switches(model: _Model, s: Any, max_total: int) -> None:
         model.h.addConstr(s.sum() <= 2.0 * max_total)
 
 
+def _dwell_starts(problem: BinApprox, times_s: np.ndarray) -> Iterator[tuple[int, int, np.ndarray]]:
+    """``(i, s, window)`` for every mode i with a positive time in ``times_s`` (minimum up or down
+    times) and every start s: the intervals j > s with ``sum dt[s..j-1] < times_s[i] - tol``."""
+    tol = DWELL_RTOL * float(problem.dt.max())
+    for i in range(problem.n_modes):
+        if times_s[i] > 0:
+            for s, window in enumerate(_dwell_windows(problem.dt, float(times_s[i]), tol)):
+                yield i, s, window
+
+
 def _setup_min_up_times(model: _Model, problem: BinApprox, min_up_time: np.ndarray) -> None:
     """A block switched on at s covers its dwell window: ``w[i, s] - w[i, s-1] <= w[i, j]``.
 
     At ``s = 0``, ``w[i, -1]`` is ``[i == w_prev]``, 0 without ``w_prev`` (the first block counts
     as switched on); modes with a zero minimum up time get no rows.
     """
-    w = model.w
-    tol = DWELL_RTOL * float(problem.dt.max())
-    rows = []
-    for i in range(problem.n_modes):
-        if min_up_time[i] <= 0:
-            continue
-        for s, window in enumerate(_dwell_windows(problem.dt, float(min_up_time[i]), tol)):
-            switched_on = w[i, s] - model.before(i, s)
-            rows += [switched_on - w[i, int(j)] <= 0.0 for j in window]
+    w, rows = model.w, []
+    for i, s, window in _dwell_starts(problem, min_up_time):
+        switched_on = w[i, s] - model.before(i, s)
+        rows += [switched_on - w[i, int(j)] <= 0.0 for j in window]
     _add_distinct_rows(model.h, rows)
 
 
@@ -143,17 +149,12 @@ def _setup_min_down_times(model: _Model, problem: BinApprox, min_down_time: np.n
     The window of ``s`` is that of the dwell rows (intervals j > s with ``sum dt[s..j-1] < D_i - tol``).
     At ``s = 0`` only ``w_prev`` can be switched off (``w[w_prev, -1] = 1``).
     """
-    w = model.w
-    tol = DWELL_RTOL * float(problem.dt.max())
-    rows = []
-    for i in range(problem.n_modes):
-        if min_down_time[i] <= 0:
-            continue
-        for s, window in enumerate(_dwell_windows(problem.dt, float(min_down_time[i]), tol)):
-            if s == 0 and model.w_prev[i] == 0:
-                continue  # nothing was on before t = 0
-            switched_off = model.before(i, s) - w[i, s]
-            rows += [switched_off + w[i, int(j)] <= 1.0 for j in window]
+    w, rows = model.w, []
+    for i, s, window in _dwell_starts(problem, min_down_time):
+        if s == 0 and model.w_prev[i] == 0:
+            continue  # nothing was on before t = 0
+        switched_off = model.before(i, s) - w[i, s]
+        rows += [switched_off + w[i, int(j)] <= 1.0 for j in window]
     _add_distinct_rows(model.h, rows)
 
 

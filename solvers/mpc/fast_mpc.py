@@ -37,8 +37,10 @@ from __future__ import annotations
 import warnings
 from collections.abc import Callable
 from dataclasses import replace
+from pathlib import Path
 from typing import Any
 
+import casadi as ca
 import numpy as np
 
 from formulations.decompose import SubProblem, decomposition_or_reason
@@ -52,7 +54,6 @@ from ..transcription.nlp import NlpResult, RelaxedNlp
 from .isolation import run_isolated
 from .nlp_choice import WARMUP_LIMIT_S, Trial, choose_warm_start, clearly_fatrop, decide, run_trial
 from .parallel import PartPool, solve_parts
-from .result import MpcResult
 from .settings import NlpSettings, better, solver_options
 from .shared_shape import SharedShapeNlp
 
@@ -68,7 +69,10 @@ class WarmStartedNlp:
         """Which NLP solver ``nlp=auto`` chose, and why (empty unless auto; :mod:`solvers.mpc.nlp_choice`)."""
         self.warm_choice = ""
         """Which warm start ``warm_start=auto`` chose, and why (empty unless auto)."""
-        self._library, self._made, self._by_start, self._last = None, {}, {}, None
+        self._library: Path | None = None
+        self._made: dict[tuple[str, str], ca.Function] = {}
+        self._by_start: dict[tuple[Path | None, NlpSettings, str], ca.Function] = {}
+        self._last: NlpResult | None = None
         self.cold_sample = True
         """Whether the last :meth:`solve` was a cold one (the first after reset, or no warm start)."""
         self.fallback = None
@@ -163,7 +167,7 @@ class WarmStartedNlp:
         cut = settings.nlp == "fatrop" and 0 < settings.fatrop_budget_iter < settings.max_iter
         self._budgeted = replace(settings, max_iter=settings.fatrop_budget_iter) if cut else None
 
-    def _create_solvers(self, library) -> None:
+    def _create_solvers(self, library: Path | None) -> None:
         """Use ``library`` (compiled C, or None: interpreted) for the solvers of :data:`STARTS`: the
         cold one now (it is the code source of jit and where fatrop checks the structure), the
         others on first use (warm_up, at compile time), so that a compile to C builds no
@@ -369,13 +373,8 @@ class WarmStartedNlp:
     def _warm_guess(self, x0: np.ndarray, t0_s: float, p: np.ndarray, last: NlpResult, shift: bool) -> np.ndarray:
         """The primal warm start from ``last``: shifted one interval (``shift``), its states simulated
         from x0 (``warm_start=simulate``) or its first state set to x0."""
-        nlp = self.nlp
-        guess = nlp.shift(last.primal) if shift else last.primal.copy()
-        if shift and self.settings.warm_start == "simulate":
-            nlp.simulate(guess, x0, t0_s, p)
-        else:
-            guess[nlp.idx_x[0]] = x0
-        return guess
+        warm_start = "previous" if not shift else "simulate" if self.settings.warm_start == "simulate" else "shift"
+        return self.nlp.warm_guess(last.primal, x0, t0_s, p, warm_start)
 
     def _solve_warm(
         self,
@@ -439,7 +438,7 @@ class MpcNlp:
         measured = {name: getattr(first, name) for name in ("nlp", "warm_start") if getattr(settings, name) == "auto"}
         if measured and len(problems) > 1:  # measured on the first agent, used for all
             settings = replace(settings, **measured)
-            note = f"{self.subproblems[0].agent.name}'s measured choice, for every agent"
+            note = f"{(self.subproblems or [])[0].agent.name}'s measured choice, for every agent"
         shapes = [s.shape for s in self.subproblems] if self.subproblems else [-1]
         bases = {shapes[0]: self.parts[0]} if share and part_factory is None and shapes[0] >= 0 else {}
         for shape, pr in zip(shapes[1:], problems[1:]):
@@ -450,10 +449,11 @@ class MpcNlp:
             if share and part_factory is None and shape >= 0:
                 bases[shape] = self.parts[-1]
         for name in ("choice", "warm_choice"):
-            if len(self.parts) > 1 and getattr(getattr(self.parts[0], "converged", self.parts[0]), name, ""):
+            said: str = getattr(getattr(self.parts[0], "converged", self.parts[0]), name, "")
+            if len(self.parts) > 1 and said:
                 for part in self.parts[1:]:
                     setattr(getattr(part, "converged", part), name, note)
-        self.jit_note = self._compile_to_c(settings.jit)
+        self.jit_note = self._compile_to_c(jit_c.jit_mode(settings.jit))
         """Why the NLP functions run interpreted ("" when compiled to C)."""
         for part in self.parts:
             part.warm_up()
@@ -474,7 +474,7 @@ class MpcNlp:
             self.centralized_reason = reason or ("" if self.subproblems else "a single agent")
         if lift is None:  # one problem per library that would be built
             libraries = list({s.shape: s.problem for s in self.subproblems}.values()) if self.subproblems else [problem]
-            lift = jit_c.may_compile(settings.jit, libraries, settings.integrator, settings.substeps)
+            lift = jit_c.may_compile(jit_c.jit_mode(settings.jit), libraries, settings.integrator, settings.substeps)
         self.constants = np.zeros(0)
         """The numbers lifted out of the centralized problem's expressions, appended to p at every solve."""
         if self.subproblems and subs is not None:
@@ -528,7 +528,7 @@ class MpcNlp:
         for part in self.parts:
             part.reset()
 
-    def solve(self, x0: np.ndarray, t0_s: float, p: np.ndarray) -> MpcResult:
+    def solve(self, x0: np.ndarray, t0_s: float, p: np.ndarray) -> NlpResult:
         """All parts from the same measured state and parameters; x0, p and t0_s are validated here
         (a ProblemError naming the field), before anything is split or solved."""
         pr = self.problem
@@ -551,14 +551,11 @@ class MpcNlp:
         """The centralized NLP's parameters: ``p``, then the problem's lifted numbers (if any)."""
         return np.concatenate([p, self.constants]) if self.constants.size else p
 
-    def _assemble(self, results: list[NlpResult]) -> MpcResult:
+    def _assemble(self, results: list[NlpResult]) -> NlpResult:
         """One result of the whole problem from its agents' results (in the order of the parts)."""
         pr, n = self.problem, self.problem.n_intervals
         if not self.subproblems:
-            res = results[0]
-            return MpcResult(
-                res.status, res.return_status, res.x, res.w, res.u, res.objective, res.iterations, [res], res.end_time_s
-            )
+            return results[0]
         x, w, u = np.empty((n + 1, pr.nx)), np.empty((n, pr.nw)), np.empty((n, pr.nu))
         objective, iterations, status, messages = 0.0, 0, "ok", []
         for sub, res in zip(self.subproblems, results):
@@ -570,16 +567,16 @@ class MpcNlp:
             if res.status != "ok":
                 messages.append(f"{sub.agent.name}: {res.return_status}")
         return_status = "; ".join(messages) or results[0].return_status
-        return MpcResult(status, return_status, x, w, u, objective, iterations, results)
+        return NlpResult.assembled(status, return_status, (x, w, u), objective, iterations, results)
 
-    def solve_fixed(self, x0: np.ndarray, t0_s: float, p: np.ndarray, w: np.ndarray, relaxed: MpcResult) -> MpcResult:
+    def solve_fixed(self, x0: np.ndarray, t0_s: float, p: np.ndarray, w: np.ndarray, relaxed: NlpResult) -> NlpResult:
         """The continuous controls re-solved with the modes fixed to the binary plan ``w`` (N x nw), per
         agent from its relaxed solution in ``relaxed`` (in this process: a pool's workers keep the
         relaxed warm starts). An RTI part re-solves with its converged solver."""
         x0 = np.asarray(x0, float)
         if not self.subproblems:
             part = getattr(self.parts[0], "converged", self.parts[0])
-            return self._assemble([part.solve_fixed(x0, t0_s, self._with_constants(p), w, relaxed.parts[0])])
+            return self._assemble([part.solve_fixed(x0, t0_s, self._with_constants(p), w, relaxed)])
         results = []
         for part, sub, res in zip(self.parts, self.subproblems, relaxed.parts):
             part = getattr(part, "converged", part)

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import time
 import warnings
+from typing import Any
 
 import casadi as ca
 import numpy as np
@@ -27,7 +28,7 @@ from ..transcription.jit import JitWarning
 from ..transcription.nlp import NlpResult
 from .fast_mpc import NlpSettings, WarmStartedNlp
 
-QP_OPTIONS = {
+QP_OPTIONS: dict[str, dict[str, Any]] = {
     "osqp": {
         "osqp": {"verbose": False, "eps_abs": 1e-7, "eps_rel": 1e-7, "max_iter": 10000},
         "warm_start_primal": True,
@@ -115,8 +116,7 @@ class RtiNlp:
         if last is None or self.settings.warm_start == "none":
             res = self.converged.solve(x0, t0_s, p)
         else:
-            guess = nlp.shift(last.primal)
-            guess[nlp.idx_x[0]] = x0
+            guess = nlp.warm_guess(last.primal, x0, t0_s, p)
             lam_x, lam_g = nlp.shift_duals(last.lam_x, last.lam_g)
             params = nlp.parameters(x0, t0_s, p)
             start = time.perf_counter()

@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import functools
 import time
-from dataclasses import dataclass
 from pathlib import Path
 
 import casadi as ca
@@ -29,6 +28,8 @@ from formulations import mode_rules
 from formulations.integrators import NumericCall, step_function
 from formulations.limits import check_nlp_memory
 from formulations.problem import Problem, ProblemError
+
+from .nlp_result import NlpResult
 
 SOLVER_STATUS = {
     # Bonmin
@@ -68,27 +69,6 @@ def solver_status(stats: dict) -> tuple[str, str]:
         return FATROP_RETURN_FLAGS.get(flag, (f"fatrop_return_flag_{flag}", "error"))
     return_status = str(stats.get("return_status", "unknown"))
     return return_status, SOLVER_STATUS.get(return_status, "ok" if stats.get("success") else "error")
-
-
-@dataclass
-class NlpResult:
-    """One NLP solve: trajectories per node/interval, objective, status and timing."""
-
-    status: str
-    return_status: str
-    x: np.ndarray  # (N+1, nx)
-    w: np.ndarray  # (N, nw) relaxed modes
-    u: np.ndarray  # (N, nu)
-    s: np.ndarray  # (N+1, n_soft)
-    objective: float
-    iterations: int
-    solve_s: float
-    primal: np.ndarray
-    lam_x: np.ndarray
-    lam_g: np.ndarray
-    end_time_s: float = float("nan")  # the horizon length T (free-end-time problems), else NaN
-    solver: str = ""
-    """The nlpsol plugin that produced it (``ipopt``, ``fatrop``, ...; ``rti``: a real-time iteration's step)."""
 
 
 def plugin_name(solver: ca.Function) -> str:
@@ -278,7 +258,7 @@ class RelaxedNlp:
         node0_hard = _node0_mask(pr)
         rows = _Rows()
         weights = ca.DM(pr.slack_weights)
-        objective = 0
+        objective = ca.SX(0.0)
         for k in range(n + 1):
             tk, dt = times[k], durations[min(k, n - 1)]
             uk = us[min(k, n - 1)]
@@ -408,6 +388,22 @@ class RelaxedNlp:
     def shift(self, primal: np.ndarray) -> np.ndarray:
         """Move a solution one interval ahead (the last interval and node are repeated)."""
         return primal[self._shift_order[0]]
+
+    def warm_guess(
+        self, primal: np.ndarray, x0: np.ndarray, t0_s: float, p: np.ndarray, warm_start: str = "shift"
+    ) -> np.ndarray:
+        """The primal warm start of the next solve from the last solution ``primal``, the one path
+        every backend warm-starts by: shifted one interval ahead (``shift``), its states also
+        simulated from the measured state x0 (``simulate``: :meth:`simulate`), or unshifted
+        (``previous``); the first node is x0. A new array (``primal`` is not changed)."""
+        if warm_start == "previous":
+            guess = primal.copy()
+        else:
+            guess = self.shift(primal)
+            if warm_start == "simulate":
+                return self.simulate(guess, x0, t0_s, p)
+        guess[self.idx_x[0]] = x0
+        return guess
 
     def shift_duals(self, lam_x: np.ndarray, lam_g: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The multipliers of a solution moved one interval ahead, like :meth:`shift` moves the primal:
@@ -567,6 +563,8 @@ class RelaxedNlp:
 
     def _call(self) -> BufferedCall:
         """The buffered call of the current ``self.solver`` (made on its first solve, then kept)."""
+        if self.solver is None:
+            raise RuntimeError("the NLP has no solver attached (attach_solver)")
         call = self._calls.get(id(self.solver))
         if call is None or call.solver is not self.solver:
             call = self._calls[id(self.solver)] = BufferedCall(self.solver)

@@ -370,7 +370,7 @@ def build_model(nlp: Any, lift_min_size: int = LIFT_MIN_SIZE) -> PyomoNlp:
     rows = tr.outputs[1]
     lbg, ubg = np.asarray(nlp.lbg, float), np.asarray(nlp.ubg, float)
     constraint_of_row: list[int | None] = []
-    exprs = []
+    exprs: list[Any] = []  # Pyomo expressions (untyped)
     for i, body in enumerate(rows):
         if _is_number(body) or not body.is_potentially_variable():
             constraint_of_row.append(None)
@@ -479,8 +479,7 @@ class PyomoCompiled(Compiled):
             return self._empty("infeasible", f"{self.label}: a constraint without variables is violated")
         warm = None
         if self._primal is not None:
-            warm = self.nlp.shift(self._primal)
-            warm[self.nlp.idx_x[0]] = params[: self.problem.nx]
+            warm = self.nlp.warm_guess(self._primal, params[: self.problem.nx], t0_s, p)
         try:
             results = self._run(warm)
         except Exception as exc:  # noqa: BLE001 - a solver failure is an error row, not a crash

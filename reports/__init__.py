@@ -22,13 +22,12 @@ import os
 from dataclasses import dataclass
 from pathlib import Path
 
-import jinja2
 import pandas as pd
 
-from benchmark import problem_changes
+from benchmark.analysis import problem_changes
 from benchmark.contract import SECTION_COLUMNS
-from benchmark.folder_files import check_file
-from benchmark.storage import atomic_write_text, load_results
+from benchmark.store.folder_files import check_file
+from benchmark.store.storage import atomic_write_text, load_results
 from benchmark.tables import scenario_labels
 from solvers import hooks
 from solvers.registry import PluginError
@@ -43,6 +42,7 @@ from .runs import Run, load_runs
 from .scenario import ScenarioInfo, scenario_info
 from .summary import Table, summary_table
 from .tables import write_table
+from .templating import environment
 
 __all__ = ["ReportError", "check_render", "render", "render_pytest_benchmark"]
 
@@ -57,17 +57,6 @@ class Section:
     table: Table
     blocks: list[Block]
     notes: list[str]
-
-
-def environment() -> jinja2.Environment:
-    """The templates, with autoescaping on for every template (.j2 files are HTML here)."""
-    return jinja2.Environment(
-        loader=jinja2.PackageLoader("reports", "templates"),
-        autoescape=True,
-        undefined=jinja2.StrictUndefined,
-        trim_blocks=True,
-        lstrip_blocks=True,
-    )
 
 
 def _fill_problem(results: pd.DataFrame) -> pd.DataFrame:

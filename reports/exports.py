@@ -23,9 +23,17 @@ import os
 from collections.abc import Callable
 from pathlib import Path, PurePosixPath
 
-from benchmark.folder_files import CorruptResults, check_file, odd_entry, open_file, opened, remove_file, write_atomic
-from benchmark.inputs import MAX_FILE_BYTES
-from benchmark.storage import atomic_write_text, sweep_temporary_files
+from benchmark.store.folder_files import (
+    CorruptResults,
+    check_file,
+    odd_entry,
+    open_file,
+    opened,
+    remove_file,
+    write_atomic,
+)
+from benchmark.store.inputs import MAX_FILE_BYTES
+from benchmark.store.storage import atomic_write_text, sweep_temporary_files
 
 __all__ = ["EXPORT_FOLDERS", "JOURNAL", "MANIFEST", "Exports", "check_exports", "write_export"]
 

@@ -19,10 +19,10 @@ from pathlib import Path
 
 import pandas as pd
 
-from benchmark.folder_files import CorruptResults
-from benchmark.inputs import InputError, loads_json, read_text
-from benchmark.metadata import machine as this_machine
-from benchmark.metadata import solver_versions as installed_versions
+from benchmark.store.folder_files import CorruptResults
+from benchmark.store.inputs import InputError, loads_json, read_text
+from benchmark.store.metadata import machine as this_machine
+from benchmark.store.metadata import solver_versions as installed_versions
 
 
 @dataclass

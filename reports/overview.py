@@ -14,8 +14,8 @@ from pathlib import Path
 
 import pandas as pd
 
-from benchmark import compare
-from benchmark.comparison import anytime_traces, with_anytime
+from benchmark.analysis import statistics as compare
+from benchmark.analysis.folders import anytime_traces, with_anytime
 
 from .anytime import gap_figure
 from .profiles import profile_figure

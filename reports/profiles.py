@@ -13,7 +13,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
 
-from benchmark.folder_files import write_atomic
+from benchmark.store.folder_files import write_atomic
 
 from .svg import STYLE, label, new_figure, to_svg
 

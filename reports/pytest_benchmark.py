@@ -20,10 +20,11 @@ from pathlib import Path
 import numpy as np
 
 from benchmark.contract import BENCHMARK_COLUMNS
-from benchmark.storage import atomic_write_text
+from benchmark.store.storage import atomic_write_text
 from formulations.errors import MiocpBenchError
 
 from .svg import label, new_figure, styled, to_svg
+from .templating import environment
 
 STATS_MS = ("mean", "min", "max", "stddev", "median")
 """pytest-benchmark's statistics in seconds, shown in milliseconds."""
@@ -181,8 +182,6 @@ def _commit(info: dict) -> list[tuple[str, str]]:
 def render_pytest_benchmark(json_path: str | os.PathLike, output: str | os.PathLike | None = None) -> Path:
     """Write the report page of a pytest-benchmark JSON file; returns its path (default: the JSON
     file's name with ``.html``). A missing or malformed file raises ReportError."""
-    from . import environment
-
     json_path = Path(json_path)
     data = _load(json_path)
     benchmarks = [b for b in data["benchmarks"] if isinstance(b, dict)]

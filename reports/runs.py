@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from benchmark.folder_files import opened
+from benchmark.store.folder_files import opened
 from solvers import hooks
 
 from .svg import label

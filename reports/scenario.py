@@ -17,7 +17,7 @@ from functools import lru_cache
 
 import numpy as np
 
-from benchmark.scenario_record import positive_number, reference_function, scenario_record
+from benchmark.run.scenario_record import positive_number, reference_function, scenario_record
 
 
 @dataclass(frozen=True)

@@ -36,6 +36,6 @@ def _fresh_problems():
     """Each test builds its own problems: the harness keeps those it built for the rest of its
     process (benchmark.runner.PROBLEMS), which here is the whole test session."""
     yield
-    from benchmark import runner
+    from benchmark.run import runner
 
     runner.PROBLEMS.clear()

@@ -12,7 +12,7 @@ import pytest
 
 import formulations
 import solvers
-from benchmark.compare import anytime_times
+from benchmark.analysis.statistics import anytime_times
 from solvers.cia import cia
 
 

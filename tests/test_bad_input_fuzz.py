@@ -13,7 +13,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-import benchmark.cli as cli
+import miocp_bench.cli as cli
 from formulations import ModeGroup, Problem, ProblemError
 
 VALID = {"description": "ok", "matrix": [{"scenarios": ["nsb_encounter"], "solvers": ["logic"], "mode": "open_loop"}]}
@@ -285,7 +285,7 @@ VALID_PLAN = {
 
 
 def _one_line_or_valid(call) -> None:
-    from benchmark.suite import SuiteError
+    from benchmark.planning.suite import SuiteError
 
     try:
         call()
@@ -299,7 +299,7 @@ def test_a_plan_with_any_json_in_any_field_is_valid_or_one_line(changes):
     """300 plans, each with one to three fields (of the plan or of its case) set to arbitrary JSON."""
     import copy
 
-    from benchmark.plan import check_plan
+    from benchmark.planning.plan import check_plan
 
     plan = copy.deepcopy(VALID_PLAN)
     for in_case, key, value in changes:
@@ -348,7 +348,7 @@ def test_any_problem_option_value_is_valid_or_one_line(scenario, key, text):
     """200 scenario specs ``NAME[key=value]`` with arbitrary values: checked, converted and built, or
     one SuiteError line (never a traceback from a builder, never minutes of memory growth)."""
     import formulations
-    from benchmark.suite import SuiteError, parse_scenario
+    from benchmark.planning.suite import SuiteError, parse_scenario
 
     try:
         name, options = parse_scenario(f"{scenario}[{key}={text}]", "--scenario")

@@ -8,7 +8,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from benchmark.storage import RESULT_COLUMNS, load_results
+from benchmark.store.storage import RESULT_COLUMNS, load_results
 from tests_helpers import assert_usage_error, run_cli
 
 
@@ -127,8 +127,8 @@ def test_an_unwritable_out_folder_is_a_usage_error(tmp_path):
 
 def test_a_report_that_fails_is_a_message_and_the_results_stay(tmp_path, monkeypatch, capsys):
     import reports
-    from benchmark import cli
-    from benchmark.storage import check_folder
+    from benchmark.store.storage import check_folder
+    from miocp_bench import cli
 
     def broken(*args, **kwargs):
         raise RuntimeError("drawing failed")
@@ -148,7 +148,7 @@ def test_a_reader_that_leaves_early_is_not_an_error():
     import sys
 
     proc = subprocess.Popen(
-        [sys.executable, "-m", "benchmark.cli", "list"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, bufsize=0
+        [sys.executable, "-m", "miocp_bench", "list"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, bufsize=0
     )
     assert proc.stdout is not None and proc.stderr is not None
     first = proc.stdout.readline()
@@ -166,7 +166,7 @@ def test_a_run_whose_reader_leaves_early_still_runs_and_stores_everything(tmp_pa
 
     args = ["run", "--scenario", "nsb_encounter", "--mode", "open_loop", "--solver", "logic", "--solver", "fixed"]
     proc = subprocess.Popen(
-        [sys.executable, "-m", "benchmark.cli", *args, "--json", "--out", str(tmp_path)],
+        [sys.executable, "-m", "miocp_bench", *args, "--json", "--out", str(tmp_path)],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
     )

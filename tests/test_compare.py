@@ -12,7 +12,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy import stats
 
-from benchmark.compare import (
+from benchmark.analysis.statistics import (
     Threshold,
     benchmark_json_regressions,
     config_label,
@@ -27,7 +27,7 @@ from benchmark.compare import (
     unmatched,
     with_keys,
 )
-from benchmark.storage import normalise
+from benchmark.store.storage import normalise
 
 INF = math.inf
 BNB, CIA, SUR = "bnb[warm=true]", "cia[method=milp,tol=1e-12]", "sur"

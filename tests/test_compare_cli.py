@@ -13,7 +13,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from benchmark.storage import check_folder, write_parquet_atomic
+from benchmark.store.storage import check_folder, write_parquet_atomic
 from tests_helpers import run_cli
 
 CONFIGS = ("cia", "bnb", "cia[method=milp]")
@@ -177,7 +177,7 @@ def test_the_report_opens_with_the_comparison_and_the_searches_over_time(folder,
 def test_a_pair_label_is_read_as_the_solver_stores_its_options():
     """``--pair sur 'bnb[time_limit_s=5]'`` names the stored ``bnb[time_limit_s=5.0]`` (a float
     option), with a folder's prefix too; a label no solver explains is left for paired_test to refuse."""
-    from benchmark.comparison import _as_stored
+    from benchmark.analysis.folders import _as_stored
 
     present = {"sur", "bnb[time_limit_s=5.0]", "before:bnb[time_limit_s=5.0]", "after:sur"}
     assert _as_stored("bnb[time_limit_s=5]", present, []) == "bnb[time_limit_s=5.0]"

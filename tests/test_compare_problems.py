@@ -16,7 +16,7 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
-from benchmark.storage import check_folder, load_results, write_parquet_atomic
+from benchmark.store.storage import check_folder, load_results, write_parquet_atomic
 from benchmark.tables import scenario_labels
 from plugins_for_tests import COST_WEIGHT_ENV
 from tests_helpers import run_cli

@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 import solvers
-from benchmark.conformance import (
+from benchmark.checks.conformance import (
     check_bad_input,
     check_closed_loop,
     check_controls_held,
@@ -24,9 +24,9 @@ from benchmark.conformance import (
     check_solve_twice,
     check_solver_class,
 )
-from benchmark.executor import InProcessExecutor, run_cases
-from benchmark.runner import Case, run_case
-from benchmark.testing import *  # noqa: F401,F403 - the suite's test_* functions, run on solver_name
+from benchmark.checks.testing import *  # noqa: F401,F403 - the suite's test_* functions, run on solver_name
+from benchmark.run.executor import InProcessExecutor, run_cases
+from benchmark.run.runner import Case, run_case
 from solvers import registry
 from solvers.base import Capabilities, Compiled, Solution, Solver
 from tests_helpers import TESTS, run_cli
@@ -136,11 +136,11 @@ def test_the_checks_fail_broken_solvers(solver, check, message):
 
 
 def test_the_suite_run_as_a_plugin_author_would_fails_broken_plugins(tmp_path):
-    """``from benchmark.testing import *`` + a solver_name fixture, in a fresh pytest process."""
+    """``from benchmark.checks.testing import *`` + a solver_name fixture, in a fresh pytest process."""
     (tmp_path / "test_plugin_suite.py").write_text(
         textwrap.dedent("""
         import pytest
-        from benchmark.testing import *  # noqa
+        from benchmark.checks.testing import *  # noqa
 
         @pytest.fixture(params=["plugins_for_tests:CrashingSolver", "plugins_for_tests:BadShapeSolver",
                                 "plugins_for_tests:FailsLaterSolver", "logic"])

@@ -18,8 +18,8 @@ import solvers
 import solvers.base
 from benchmark import contract
 from benchmark.contract import ResultRow
-from benchmark.runner import Case, run_case
-from benchmark.storage import COLUMN_DTYPES, normalise
+from benchmark.run.runner import Case, run_case
+from benchmark.store.storage import COLUMN_DTYPES, normalise
 from tools import contract_docs
 
 ROOT = Path(__file__).resolve().parents[1]

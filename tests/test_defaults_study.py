@@ -10,8 +10,8 @@ import pandas as pd
 import pytest
 
 import solvers
-from benchmark.metrics import metrics
-from benchmark.simulate import closed_loop
+from benchmark.run.metrics import metrics
+from benchmark.run.simulate import closed_loop
 from formulations.random_switched import random_switched
 from tools.defaults_study import distribution, interleaved, main, markdown, per_problem
 

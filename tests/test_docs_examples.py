@@ -29,9 +29,9 @@ import numpy as np
 import pytest
 
 import formulations
-from benchmark.cli import _parser
-from benchmark.problem_check import fingerprint
-from benchmark.suite import parse_suite
+from benchmark.checks.problem_check import fingerprint
+from benchmark.planning.suite import parse_suite
+from miocp_bench.cli import _parser
 
 ROOT = Path(__file__).resolve().parents[1]
 PAGES = [ROOT / "README.md", *sorted(p for p in (ROOT / "docs").rglob("*.md") if "_build" not in p.parts)]

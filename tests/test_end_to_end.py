@@ -14,7 +14,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from benchmark.storage import RESULT_COLUMNS, load_results
+from benchmark.store.storage import RESULT_COLUMNS, load_results
 
 pytestmark = pytest.mark.slow
 

@@ -19,8 +19,8 @@ from hypothesis import strategies as st
 
 import formulations
 import solvers
-from benchmark.metrics import metrics
-from benchmark.simulate import closed_loop
+from benchmark.run.metrics import metrics
+from benchmark.run.simulate import closed_loop
 from formulations import Agent, ModeGroup, PathConstraint, Problem
 from formulations.decompose import DecompositionError, additive_terms, decompose
 from solvers.base import SolverError

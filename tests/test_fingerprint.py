@@ -16,10 +16,10 @@ import pandas as pd
 import pytest
 
 import formulations
-from benchmark.metadata import problem_fingerprints
-from benchmark.problem_changes import difference, mixed_lines
-from benchmark.runner import Case, run_case
-from benchmark.storage import ResultsStore, load_results
+from benchmark.analysis.problem_changes import difference, mixed_lines
+from benchmark.run.runner import Case, run_case
+from benchmark.store.metadata import problem_fingerprints
+from benchmark.store.storage import ResultsStore, load_results
 from formulations import ModeGroup, PathConstraint, Problem
 from formulations.fingerprint import problem_fingerprint, split_fingerprint
 from formulations.mode_rules import ModeRules

@@ -19,8 +19,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import solvers
-from benchmark.metrics import metrics
-from benchmark.simulate import NoPlanError, closed_loop, open_loop, worst_status
+from benchmark.run.metrics import metrics
+from benchmark.run.simulate import NoPlanError, closed_loop, open_loop, worst_status
 from formulations import ModeGroup, PathConstraint, Problem
 
 EXACT = ("bnb", "bonmin", "scip")

@@ -19,9 +19,9 @@ from pathlib import Path
 import pytest
 
 import reports
-from benchmark.folder_files import CorruptResults, check_file, open_file, remove_file, write_atomic
-from benchmark.inputs import InputError, read_text
-from benchmark.lock import FolderLock
+from benchmark.store.folder_files import CorruptResults, check_file, open_file, remove_file, write_atomic
+from benchmark.store.inputs import InputError, read_text
+from benchmark.store.lock import FolderLock
 from reports.exports import JOURNAL, MANIFEST
 from tests_helpers import QUICK_RUN_ARGS as QUICK
 from tests_helpers import run_cli
@@ -56,7 +56,7 @@ def _cli(*args: str) -> subprocess.CompletedProcess:
 
 def _cli_process(*args: str) -> subprocess.Popen:
     exe = Path(sys.executable).with_name("miocp-bench")
-    cmd = [str(exe)] if exe.exists() else [sys.executable, "-m", "benchmark.cli"]
+    cmd = [str(exe)] if exe.exists() else [sys.executable, "-m", "miocp_bench"]
     path = os.pathsep.join(filter(None, [str(Path(__file__).parent), os.environ.get("PYTHONPATH")]))
     env = {**os.environ, "PYTHONPATH": path}
     return subprocess.Popen([*cmd, *args], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env)

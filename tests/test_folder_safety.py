@@ -15,12 +15,12 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
-import benchmark.cli as cli
-from benchmark.executor import DaskExecutor, RunResult, SchedulerError, checked_result
-from benchmark.inputs import MAX_NESTING, InputError, check_file_name, loads_json
-from benchmark.lock import FolderBusy, FolderLock
-from benchmark.runner import Case
-from benchmark.storage import ResultsStore, check_folder, load_results, sweep_temporary_files
+import miocp_bench.cli as cli
+from benchmark.run.executor import DaskExecutor, RunResult, SchedulerError, checked_result
+from benchmark.run.runner import Case
+from benchmark.store.inputs import MAX_NESTING, InputError, check_file_name, loads_json
+from benchmark.store.lock import FolderBusy, FolderLock
+from benchmark.store.storage import ResultsStore, check_folder, load_results, sweep_temporary_files
 from formulations import limits
 from formulations.problem import ProblemError
 from tests_helpers import QUICK_RUN_ARGS as QUICK

@@ -9,9 +9,9 @@ import pytest
 
 import formulations
 import solvers
-from benchmark.metrics import metrics
-from benchmark.runner import Case, run_case
-from benchmark.simulate import closed_loop, open_loop
+from benchmark.run.metrics import metrics
+from benchmark.run.runner import Case, run_case
+from benchmark.run.simulate import closed_loop, open_loop
 from formulations.mintoc_time import DOUBLE_INTEGRATOR_MIN_TIME_S
 from formulations.problem import ProblemError
 from solvers.transcription.nlp import RelaxedNlp
@@ -81,7 +81,7 @@ def test_rti_and_mode_rules_are_refused_with_a_free_end_time():
 
 
 def test_the_problem_check_skips_the_closed_loop_of_a_free_end_time():
-    from benchmark.problem_check import check_closed_loop
+    from benchmark.checks.problem_check import check_closed_loop
 
     with pytest.raises(pytest.skip.Exception, match="open loop only"):
         check_closed_loop(ROCKET)

@@ -17,10 +17,10 @@ import pandas as pd
 import pytest
 
 import reports
-from benchmark.executor import LocalExecutor
-from benchmark.forkserver import ForkServer
-from benchmark.runner import Case, run_case
-from benchmark.storage import RESULT_COLUMNS, check_folder
+from benchmark.run.executor import LocalExecutor
+from benchmark.run.forkserver import ForkServer
+from benchmark.run.runner import Case, run_case
+from benchmark.store.storage import RESULT_COLUMNS, check_folder
 from tests_helpers import TESTS, run_cli
 
 FAULTS = [
@@ -390,7 +390,7 @@ def test_progress_lines_say_runs_done_failures_and_eta(_small_template, tmp_path
 
 
 def test_builtin_suites_are_declared_in_toml_and_load():
-    from benchmark.suite import builtin_suite, builtin_suites
+    from benchmark.planning.suite import builtin_suite, builtin_suites
 
     assert {"paper", "mixed-integer"} <= set(builtin_suites())
     paper = builtin_suite("paper")

@@ -15,11 +15,11 @@ import pandas as pd
 import pytest
 
 import solvers
-from benchmark import executor
-from benchmark.executor import LocalExecutor
-from benchmark.runner import Case
-from benchmark.show import describe_scenario
+from benchmark.run import executor
+from benchmark.run.executor import LocalExecutor
+from benchmark.run.runner import Case
 from formulations import registry as problem_registry
+from miocp_bench.show import describe_scenario
 from plugins_for_tests import THREADS_ENV
 from reports import _figure_blocks, nsb_sections
 from reports.runs import Run, baseline, split_figureless

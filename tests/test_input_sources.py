@@ -14,12 +14,12 @@ from pathlib import Path
 
 import pytest
 
-import benchmark.cli as cli
-import benchmark.plan as plan_module
+import benchmark.planning.plan as plan_module
 import formulations
-from benchmark.plan import MAX_CASES, MAX_PLAN_BYTES, RunPlan
-from benchmark.runner import Case
-from benchmark.suite import SuiteError, load_suite, parse_suite
+import miocp_bench.cli as cli
+from benchmark.planning.plan import MAX_CASES, MAX_PLAN_BYTES, RunPlan
+from benchmark.planning.suite import SuiteError, load_suite, parse_suite
+from benchmark.run.runner import Case
 from formulations.problem import ProblemError
 from formulations.spec import FloatOrInf, convert, is_module_path
 from tests_helpers import run_cli

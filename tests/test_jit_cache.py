@@ -16,7 +16,7 @@ import pytest
 
 import formulations
 import solvers
-from benchmark.simulate import closed_loop
+from benchmark.run.simulate import closed_loop
 from solvers.base import NOTICE_ENV
 from solvers.transcription import cache_lock, jit
 from tests_helpers import toy_problem

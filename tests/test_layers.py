@@ -1,11 +1,17 @@
 """The packages import only downwards, and no two modules import each other.
 
-formulations <- solvers <- benchmark <- reports, with the CLI (``benchmark/cli.py``) on top; inside
+formulations <- solvers <- benchmark <- reports <- miocp_bench (the command line); inside
 ``solvers/``: the interface (``status``, ``base``, ``options``, ``registry``, ``hooks``) <- ``rounding`` (and its public
-import ``solvers.cia``) and ``transcription`` <- ``mpc`` <- ``backends``. ``tools/`` (documentation
-generators) may import anything; nothing imports it.
+import ``solvers.cia``) and ``transcription`` <- ``mpc`` <- ``backends``; inside ``benchmark/``: the results'
+vocabulary (``contract``, ``tables``) <- ``store`` (a results folder) <- ``run`` (cases into a store)
+<- ``planning`` (suites and plans of cases), ``analysis`` (results read back) and ``checks`` (plugin
+conformance). ``tools/`` (documentation generators) may import anything; nothing imports it.
+A module kept at an old path as an alias of its new one (``sys.modules[__name__] = module``, nothing
+else) is of its target's layer: ``benchmark.cli`` is the command line's.
 Imports are read from the source (every ``import``, module level or inside a function, except
-those under ``if TYPE_CHECKING:``), so a lazy import cannot hide a cycle.
+those under ``if TYPE_CHECKING:``), so a lazy import cannot hide a cycle; ``from package import
+name`` is an edge to the package's ``__init__`` unless ``name`` is one of its modules, so a module
+that takes a name from its own package's ``__init__``, which imports the module, is a cycle.
 """
 
 from __future__ import annotations
@@ -16,8 +22,8 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-PACKAGES = ("formulations", "solvers", "benchmark", "reports")
-LAYER = {"formulations": 0, "solvers": 1, "benchmark": 2, "reports": 3, "tools": 5}
+PACKAGES = ("formulations", "solvers", "benchmark", "reports", "miocp_bench")
+LAYER = {"formulations": 0, "solvers": 1, "benchmark": 2, "reports": 3, "miocp_bench": 4, "tools": 5}
 SOLVER_LAYER = {
     "status": 0,
     "base": 0,
@@ -30,8 +36,15 @@ SOLVER_LAYER = {
     "mpc": 2,
     "backends": 3,
 }
-TOP = {"benchmark.cli": 4}
-"""Modules above the layer of their package (the CLI renders reports)."""
+BENCHMARK_LAYER = {
+    "contract": 0,
+    "tables": 0,
+    "store": 1,
+    "run": 2,
+    "planning": 3,
+    "analysis": 3,
+    "checks": 3,
+}
 
 
 def module_name(path: Path) -> str:
@@ -64,8 +77,10 @@ def imports_of(path: Path) -> set[str]:
             if node.level:
                 anchor = package.split(".")[: len(package.split(".")) - node.level + 1]
                 base = ".".join(anchor + ([node.module] if node.module else []))
-            found.add(base)
-            found.update(f"{base}.{alias.name}" for alias in node.names)
+            submodules = {f"{base}.{alias.name}" for alias in node.names}
+            found.update(submodules)
+            if not submodules <= set(MODULES):  # a name of the package's __init__, not only its modules
+                found.add(base)
         for child in ast.iter_child_nodes(node):
             visit(child)
 
@@ -78,11 +93,41 @@ MODULES = {module_name(p): p for pkg in (*PACKAGES, "tools") for p in sorted((RO
 GRAPH = {name: imports_of(path) for name, path in MODULES.items()}
 
 
+def alias_target(path: Path) -> str | None:
+    """The module an old-path alias stands for: a module whose statements are its docstring, imports
+    of ``sys`` and of one project module, ``sys.modules[__name__] = module`` and at most an
+    ``if __name__ == "__main__":`` block; None for any other module."""
+    body = ast.parse(path.read_text(encoding="utf-8")).body
+    assigns = [s for s in body if isinstance(s, ast.Assign)]
+    others = [
+        s
+        for s in body
+        if not isinstance(s, (ast.Import, ast.ImportFrom, ast.Assign, ast.If))
+        and not (isinstance(s, ast.Expr) and isinstance(s.value, ast.Constant))
+    ]
+    target = assigns[0].targets[0] if len(assigns) == 1 else None
+    is_alias = (
+        isinstance(target, ast.Subscript)
+        and isinstance(target.value, ast.Attribute)
+        and target.value.attr == "modules"
+        and isinstance(target.slice, ast.Name)
+        and target.slice.id == "__name__"
+    )
+    project = sorted(GRAPH[module_name(path)])
+    return project[0] if is_alias and not others and len(project) == 1 else None
+
+
+ALIASES = {name: target for name, path in MODULES.items() if (target := alias_target(path))}
+"""Old module paths that are the same module as a new one (``benchmark.runner`` is ``benchmark.run.runner``)."""
+
+
 def layer(name: str) -> int:
-    for prefix, level in TOP.items():
-        if name == prefix:
-            return level
-    return LAYER[name.split(".")[0]]
+    return LAYER[ALIASES.get(name, name).split(".")[0]]
+
+
+def benchmark_layer(name: str) -> int | None:
+    parts = ALIASES.get(name, name).split(".")
+    return BENCHMARK_LAYER.get(parts[1]) if parts[0] == "benchmark" and len(parts) > 1 else None
 
 
 def solver_layer(name: str) -> int | None:
@@ -98,11 +143,16 @@ def test_imports_go_down(name):
     if own is not None:
         higher = sorted(dep for dep in GRAPH[name] if (solver_layer(dep) or 0) > own)
         assert not higher, f"{name} imports solvers/ modules above its role: {higher}"
+    own = benchmark_layer(name)
+    if own is not None:
+        higher = sorted(dep for dep in GRAPH[name] if (benchmark_layer(dep) or 0) > own)
+        assert not higher, f"{name} imports benchmark/ modules above its role: {higher}"
 
 
 def test_no_import_cycles():
     """Depth-first search for a cycle among the project's modules (a package's ``__init__`` that
-    re-exports its modules is an edge like any other)."""
+    re-exports its modules is an edge like any other, and so is a module's import of a name from
+    its package's ``__init__``)."""
     state: dict[str, int] = {}
     path: list[str] = []
 
@@ -110,8 +160,6 @@ def test_no_import_cycles():
         state[node] = 1
         path.append(node)
         for dep in sorted(GRAPH[node]):
-            if dep.startswith(node + "."):
-                continue  # a package importing its own modules
             if state.get(dep) == 1:
                 return path[path.index(dep) :] + [dep]
             if dep not in state and (cycle := visit(dep)):
@@ -128,5 +176,8 @@ def test_no_import_cycles():
 def test_the_checker_sees_imports():
     """The graph is not vacuous: known edges are found, relative and lazy ones included."""
     assert "solvers.transcription.nlp" in GRAPH["solvers.backends.sur"]
-    assert "benchmark.runner" in GRAPH["benchmark.executor"]
-    assert "reports" in GRAPH["benchmark.cli"]
+    assert "benchmark.run.runner" in GRAPH["benchmark.run.executor"]
+    assert "reports" in GRAPH["miocp_bench.cli"]
+    assert "benchmark.run.worker" in GRAPH["benchmark.run.forkserver"]  # ``from . import worker``
+    assert "benchmark.run" not in GRAPH["benchmark.run.forkserver"]  # ... names a module, not the __init__
+    assert "reports.templating" in GRAPH["reports.pytest_benchmark"]

@@ -13,8 +13,8 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
-import benchmark.storage as storage
-from benchmark.storage import CorruptResults, ResultsStore, check_folder, csv_state, load_results, normalise
+import benchmark.store.storage as storage
+from benchmark.store.storage import CorruptResults, ResultsStore, check_folder, csv_state, load_results, normalise
 
 
 def _row(run_id: str, **values) -> dict:
@@ -37,7 +37,7 @@ PER_RUN = LOADS // (RUNS - 1) + 1
 def _writer(out: Path, flags: Path) -> subprocess.Popen:
     """``miocp-bench run`` of RUNS short runs into ``out``, run k waiting for the file ``flags/k``."""
     exe = Path(sys.executable).with_name("miocp-bench")
-    cmd = [str(exe)] if exe.exists() else [sys.executable, "-m", "benchmark.cli"]
+    cmd = [str(exe)] if exe.exists() else [sys.executable, "-m", "miocp_bench"]
     args = ["run", "--scenario", "nsb_encounter", "--mode", "open_loop", "--out", str(out), "--no-report", "--quiet"]
     for k in range(RUNS):
         args += ["--solver", f"plugins_for_tests:WaitingSolver[flag={flags / str(k)}]"]

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 import formulations
-from benchmark.runner import Case, run_case
+from benchmark.run.runner import Case, run_case
 from formulations.mintoc import LOTKA_VOLTERRA_REFERENCE as REF
 
 pytestmark = pytest.mark.slow

@@ -12,9 +12,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
-from benchmark.metrics import metrics
-from benchmark.runner import Case, run_case
-from benchmark.simulate import Trajectory
+from benchmark.run.metrics import metrics
+from benchmark.run.runner import Case, run_case
+from benchmark.run.simulate import Trajectory
 from formulations import ModeGroup, PathConstraint, Problem
 
 

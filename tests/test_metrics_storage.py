@@ -11,11 +11,11 @@ import pytest
 
 import formulations
 import solvers
-from benchmark.executor import run_cases
-from benchmark.metrics import metrics
-from benchmark.runner import Case
-from benchmark.simulate import Trajectory, closed_loop, open_loop, worst_status
-from benchmark.storage import RESULT_COLUMNS, ResultsStore, check_folder, load_results
+from benchmark.run.executor import run_cases
+from benchmark.run.metrics import metrics
+from benchmark.run.runner import Case
+from benchmark.run.simulate import Trajectory, closed_loop, open_loop, worst_status
+from benchmark.store.storage import RESULT_COLUMNS, ResultsStore, check_folder, load_results
 from tests_helpers import toy_problem
 
 
@@ -105,7 +105,7 @@ def test_store_appends_atomically_and_keeps_the_contract(tmp_path):
 def test_rows_appended_to_the_csv_are_what_a_rewrite_writes(tmp_path):
     """results.csv grows by one line per run (no rewrite of the whole table); text with commas,
     quotes and newlines, missing numbers and a replaced run leave it equal to a full rewrite."""
-    from benchmark.storage import csv_state
+    from benchmark.store.storage import csv_state
 
     rng = np.random.default_rng(3)
     with ResultsStore(tmp_path) as store:

@@ -19,9 +19,9 @@ from scipy.integrate import solve_ivp
 from scipy.optimize import least_squares
 
 import formulations
-from benchmark.metrics import metrics
-from benchmark.simulate import open_loop
-from benchmark.suite import builtin_suite
+from benchmark.planning.suite import builtin_suite
+from benchmark.run.metrics import metrics
+from benchmark.run.simulate import open_loop
 from formulations import mintoc
 from formulations.integrators import step_function
 from formulations.problem import Problem, ProblemError

@@ -16,8 +16,8 @@ import pytest
 
 import formulations
 import solvers
-from benchmark.metrics import metrics
-from benchmark.simulate import open_loop
+from benchmark.run.metrics import metrics
+from benchmark.run.simulate import open_loop
 from formulations import mintoc_more, mintoc_tanks
 from solvers.transcription.nlp import RelaxedNlp
 from tests_helpers import integrate_plan

@@ -88,7 +88,7 @@ def test_bnb_and_bonmin_on_infeasible_problems():
 
 
 def test_an_unavailable_solver_is_a_clear_error_row_not_an_import_error():
-    from benchmark.runner import Case, run_case
+    from benchmark.run.runner import Case, run_case
 
     row, _ = run_case(Case("nsb_encounter", "plugins_for_tests:UnavailableSolver", {}, "open_loop"))
     assert row["status"] == "error"
@@ -96,7 +96,7 @@ def test_an_unavailable_solver_is_a_clear_error_row_not_an_import_error():
 
 
 def test_bnb_reports_nodes_gap_and_bound_kind_in_the_trajectory():
-    from benchmark.runner import Case, run_case
+    from benchmark.run.runner import Case, run_case
 
     row, frame = run_case(Case("nsb_encounter", "bnb", {"max_nodes": 20}, "open_loop"))
     assert row["status"] == "limit" and "local bound" in row["error"]
@@ -106,7 +106,7 @@ def test_bnb_reports_nodes_gap_and_bound_kind_in_the_trajectory():
 
 
 def test_a_solver_is_not_run_in_a_mode_its_capabilities_exclude():
-    from benchmark.runner import Case, run_case
+    from benchmark.run.runner import Case, run_case
 
     row, _ = run_case(Case("nsb_static", "plugins_for_tests:OpenLoopOnlySolver"))
     assert row["status"] == "error"

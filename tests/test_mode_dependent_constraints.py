@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 
 import solvers
-from benchmark.metrics import metrics
-from benchmark.simulate import open_loop
+from benchmark.run.metrics import metrics
+from benchmark.run.simulate import open_loop
 from formulations import Agent, ModeGroup, PathConstraint, Problem, ProblemError
 from formulations.decompose import DecompositionError, decompose
 from solvers.transcription.nlp import RelaxedNlp

@@ -12,9 +12,9 @@ from test_switched_lq import plan_cost
 
 import formulations
 import solvers
-from benchmark.metrics import metrics
-from benchmark.simulate import open_loop
-from benchmark.storage import ResultsStore, load_results
+from benchmark.run.metrics import metrics
+from benchmark.run.simulate import open_loop
+from benchmark.store.storage import ResultsStore, load_results
 from benchmark.tables import markdown_table
 from formulations.mode_rules import ModeRules, count_violations, linear_rows
 from formulations.problem import ProblemError

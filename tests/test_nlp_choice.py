@@ -13,7 +13,7 @@ import pytest
 
 import formulations
 import solvers
-from benchmark.simulate import closed_loop
+from benchmark.run.simulate import closed_loop
 from formulations import ModeGroup, Problem
 from solvers.mpc.nlp_choice import AUTO_FATROP_BUDGET, IPOPT_MARGIN, WARMUP_SAMPLES, Trial, clearly_fatrop, decide
 from tests_helpers import toy_problem

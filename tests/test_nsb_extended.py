@@ -13,8 +13,8 @@ from hypothesis import strategies as st
 
 import formulations
 import solvers
-from benchmark.metrics import metrics
-from benchmark.simulate import closed_loop
+from benchmark.run.metrics import metrics
+from benchmark.run.simulate import closed_loop
 from formulations import nsb_extended
 from formulations.nsb import (
     NullSpaceProjector,

@@ -60,8 +60,8 @@ def test_paper_problem_is_separable_and_a_coupling_is_detected():
 
 def test_no_obstacle_in_the_world_means_infinite_distance_and_no_violation():
     import solvers
-    from benchmark.metrics import metrics
-    from benchmark.simulate import closed_loop
+    from benchmark.run.metrics import metrics
+    from benchmark.run.simulate import closed_loop
 
     problem = formulations.build("nsb_static", obstacles=(), t_final_s=0.2)
     row = metrics(problem, closed_loop(problem, solvers.get("logic")().compile(problem)))

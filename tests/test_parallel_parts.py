@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import solvers
-from benchmark.simulate import closed_loop
+from benchmark.run.simulate import closed_loop
 from solvers.backends.sur import AUTO_WORKERS_MIN_AGENTS, WORKERS_ENV, worker_count
 from solvers.base import SolverError
 from tests.test_shapes import fleet

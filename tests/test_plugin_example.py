@@ -9,7 +9,7 @@ import numpy as np
 
 import formulations
 import solvers
-from benchmark.runner import Case, run_case
+from benchmark.run.runner import Case, run_case
 
 
 def test_greedy_is_discovered_through_its_entry_point_from_its_own_distribution():

@@ -480,8 +480,8 @@ def test_terminal_constraint_holds_in_the_relaxed_nlp_and_rounded_plans_report_i
     """Toy: Euler, dt = 0.2, x_T = 0.6 + 0.2 sum_k (2 w_up,k - 1). The terminal cost 2 x_T^2 pulls
     x_T below 0.4 unless the constraint x_T >= 0.4 holds; a binary plan reaches only x_T in
     {..., 0.2, 0.6, ...}, so a rounded plan either violates by 0.2 or satisfies it."""
-    from benchmark.metrics import metrics
-    from benchmark.simulate import open_loop
+    from benchmark.run.metrics import metrics
+    from benchmark.run.simulate import open_loop
     from solvers.transcription.nlp import RelaxedNlp
     from tests_helpers import toy_problem
 

@@ -14,8 +14,8 @@ import pandas as pd
 import pytest
 
 import formulations
-from benchmark.executor import InProcessExecutor, run_cases
-from benchmark.runner import Case, run_case
+from benchmark.run.executor import InProcessExecutor, run_cases
+from benchmark.run.runner import Case, run_case
 from formulations import registry
 from formulations.problem import ProblemError
 from tests_helpers import assert_usage_error, run_cli

@@ -16,7 +16,7 @@ import pyomo.environ as pyo
 import pytest
 
 import formulations
-from benchmark.simulate import open_loop
+from benchmark.run.simulate import open_loop
 from formulations import ModeGroup, Problem
 from formulations.integrators import step_function
 from formulations.nsb_paper import NsbParams, Obstacle, build_from_params

@@ -12,7 +12,7 @@ import pytest
 from scipy.integrate import solve_ivp
 
 import solvers
-from benchmark.simulate import open_loop
+from benchmark.run.simulate import open_loop
 from formulations import registry
 from formulations.integrators import step_function
 from formulations.problem import ProblemError

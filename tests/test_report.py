@@ -28,8 +28,8 @@ from hypothesis import strategies as st
 import formulations
 import reports
 import reports.svg
-from benchmark.runner import Case, run_case
-from benchmark.storage import ResultsStore, load_results
+from benchmark.run.runner import Case, run_case
+from benchmark.store.storage import ResultsStore, load_results
 from reports import nsb_figures, nsb_sections
 from reports.figures import active_spans, objective_figure
 from reports.metadata import run_metadata

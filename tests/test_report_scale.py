@@ -11,7 +11,7 @@ import pandas as pd
 import pytest
 
 import reports
-from benchmark.storage import check_folder
+from benchmark.store.storage import check_folder
 from tests_helpers import synthetic_folder
 
 RUNS = 1000

@@ -10,8 +10,8 @@ import pandas as pd
 import pytest
 
 import solvers
-from benchmark.runner import Case, expand, run_case
-from benchmark.simulate import PlantStateError, closed_loop, open_loop
+from benchmark.run.runner import Case, expand, run_case
+from benchmark.run.simulate import PlantStateError, closed_loop, open_loop
 from formulations import ProblemError
 from plugins_for_tests import geared_vehicle
 from tests_helpers import run_cli

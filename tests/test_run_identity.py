@@ -12,12 +12,12 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
 
-import benchmark.storage as storage
+import benchmark.store.storage as storage
 import solvers
-from benchmark.executor import RunResult, checked_result, run_cases
-from benchmark.inputs import InputError
-from benchmark.runner import Case, base_row, canonical_options, expand, run_case, spec_text, stored_identities
-from benchmark.storage import CorruptResults, ResultsStore, check_folder, load_results
+from benchmark.run.executor import RunResult, checked_result, run_cases
+from benchmark.run.runner import Case, base_row, canonical_options, expand, run_case, spec_text, stored_identities
+from benchmark.store.inputs import InputError
+from benchmark.store.storage import CorruptResults, ResultsStore, check_folder, load_results
 from tests_helpers import run_cli
 
 SLEEPY = "plugins_for_tests:SleepySolver"

@@ -17,7 +17,7 @@ from hypothesis import strategies as st
 
 import formulations
 import solvers
-from benchmark.simulate import closed_loop
+from benchmark.run.simulate import closed_loop
 from formulations import Agent, ModeGroup, PathConstraint, Problem
 from formulations.decompose import decompose
 from formulations.shapes import lift_numbers, share_shapes

@@ -3,7 +3,7 @@ availability, as a user reads them before writing a suite."""
 
 from __future__ import annotations
 
-from benchmark.show import describe_scenario, describe_solver
+from miocp_bench.show import describe_scenario, describe_solver
 from solvers.mpc import fast_mpc
 from tests_helpers import assert_usage_error, run_cli
 

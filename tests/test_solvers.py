@@ -10,8 +10,8 @@ import pytest
 
 import formulations
 import solvers
-from benchmark.runner import Case, expand, run_case
-from benchmark.simulate import NoPlanError, closed_loop, open_loop, worst_status
+from benchmark.run.runner import Case, expand, run_case
+from benchmark.run.simulate import NoPlanError, closed_loop, open_loop, worst_status
 from formulations import PathConstraint
 from formulations.problem import ProblemError
 from solvers.base import SolverError
@@ -46,7 +46,7 @@ def test_open_loop_row_cost_is_the_hand_computed_cost_of_the_applied_plan():
     problem = toy_problem()
     compiled = solvers.get("sur")().compile(problem)
     traj = open_loop(problem, compiled)
-    from benchmark.metrics import metrics
+    from benchmark.run.metrics import metrics
 
     row = metrics(problem, traj)
     assert row["cost"] == pytest.approx(euler_cost(traj.w[:, 0]), rel=1e-12)
@@ -207,7 +207,7 @@ def test_scenario_parameters_are_validated_by_name():
 
 
 def test_an_infeasible_open_loop_problem_is_an_infeasible_row_not_an_error():
-    from benchmark.runner import run_case as run
+    from benchmark.run.runner import run_case as run
 
     problem = toy_problem(hard_lower=2.0)
     row, frame = run(Case("toy", "bnb", {}, "open_loop"), problem)

@@ -9,15 +9,15 @@ from pathlib import Path
 
 import pytest
 
-import benchmark.cli as cli
 import formulations
+import miocp_bench.cli as cli
 import reports.scenario
 import solvers
-from benchmark import runner, worker
-from benchmark.executor import InProcessExecutor
-from benchmark.plan import RunPlan
-from benchmark.runner import Case, expand
-from benchmark.suite import SuiteError, check_solver_spec, parse_suite
+from benchmark.planning.plan import RunPlan
+from benchmark.planning.suite import SuiteError, check_solver_spec, parse_suite
+from benchmark.run import runner, worker
+from benchmark.run.executor import InProcessExecutor
+from benchmark.run.runner import Case, expand
 from formulations.registry import Scenario
 from formulations.spec import ScenarioSpec, Spec, SpecError
 from solvers import SolverSpec

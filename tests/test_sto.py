@@ -15,8 +15,8 @@ from hypothesis import strategies as st
 
 import formulations
 import solvers
-from benchmark.runner import Case, run_case
-from benchmark.simulate import _valid_plan, open_loop
+from benchmark.run.runner import Case, run_case
+from benchmark.run.simulate import _valid_plan, open_loop
 from formulations.mintoc import F8_SWITCH_TIMES_S, F8_TIME_OPTIMAL_S
 from formulations.mintoc_time import DOUBLE_INTEGRATOR_MIN_TIME_S
 from formulations.mode_rules import ModeRules

@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 import solvers
-from benchmark.metrics import metrics
-from benchmark.simulate import closed_loop, worst_status
+from benchmark.run.metrics import metrics
+from benchmark.run.simulate import closed_loop, worst_status
 from formulations import Agent, ModeGroup, Problem
 
 DT_S = 0.1

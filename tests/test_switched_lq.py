@@ -10,8 +10,8 @@ import pytest
 
 import formulations
 import solvers
-from benchmark.metrics import metrics
-from benchmark.simulate import open_loop
+from benchmark.run.metrics import metrics
+from benchmark.run.simulate import open_loop
 from formulations.problem import ProblemError
 from formulations.switched_lq import draw
 from solvers.backends.bnb import relaxation_is_convex

@@ -13,8 +13,8 @@ from scipy.integrate import solve_ivp
 from scipy.optimize import brentq
 
 import solvers
-from benchmark.metrics import metrics
-from benchmark.simulate import closed_loop, open_loop
+from benchmark.run.metrics import metrics
+from benchmark.run.simulate import closed_loop, open_loop
 from formulations import registry
 from formulations.integrators import step_function
 from formulations.problem import ProblemError

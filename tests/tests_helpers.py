@@ -87,15 +87,15 @@ QUICK_RUN_ARGS = [
 def run_cli(*args: str, cwd: str | os.PathLike | None = None, timeout: float = 600) -> subprocess.CompletedProcess:
     """Run the installed console script (the real entry point), capturing output."""
     exe = Path(sys.executable).with_name("miocp-bench")
-    cmd = [str(exe)] if exe.exists() else [sys.executable, "-m", "benchmark.cli"]
+    cmd = [str(exe)] if exe.exists() else [sys.executable, "-m", "miocp_bench"]
     env = {**os.environ, "PYTHONPATH": os.pathsep.join(filter(None, [str(TESTS), os.environ.get("PYTHONPATH")]))}
     return subprocess.run([*cmd, *args], capture_output=True, text=True, cwd=cwd, timeout=timeout, env=env)
 
 
 def bench_info(problem: Problem, traj) -> dict:
     """What every pytest-benchmark entry stores in ``extra_info``: the run's quality, not only its speed."""
-    from benchmark.metrics import metrics
-    from benchmark.simulate import worst_status
+    from benchmark.run.metrics import metrics
+    from benchmark.run.simulate import worst_status
 
     row = metrics(problem, traj)
     return {
@@ -136,7 +136,7 @@ def synthetic_folder(base: Path, target: Path, n_runs: int, seed: int = 0) -> Pa
 
     import pandas as pd
 
-    from benchmark.storage import check_folder, write_parquet_atomic
+    from benchmark.store.storage import check_folder, write_parquet_atomic
 
     rows = check_folder(base)
     (target / "trajectories").mkdir(parents=True)

@@ -15,7 +15,7 @@ from collections.abc import Iterable, Sequence
 from pathlib import Path
 
 from benchmark import contract
-from benchmark.storage import atomic_write_text
+from benchmark.store.storage import atomic_write_text
 from benchmark.tables import markdown_grid
 
 PAGE = Path(__file__).resolve().parents[1] / "docs" / "concepts.md"

@@ -34,10 +34,10 @@ import pandas as pd
 
 import formulations
 import solvers
-from benchmark.metadata import machine, now_iso
-from benchmark.metrics import metrics
-from benchmark.simulate import NoPlanError, closed_loop, worst_status
-from benchmark.storage import atomic_write_text
+from benchmark.run.metrics import metrics
+from benchmark.run.simulate import NoPlanError, closed_loop, worst_status
+from benchmark.store.metadata import machine, now_iso
+from benchmark.store.storage import atomic_write_text
 from benchmark.tables import markdown_grid
 from formulations import registry
 from formulations.problem import Problem, ProblemError

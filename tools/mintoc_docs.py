@@ -22,11 +22,11 @@ from pathlib import Path
 import numpy as np
 
 import formulations
-from benchmark.metadata import machine, now_iso, solver_versions
-from benchmark.metrics import metrics
-from benchmark.runner import Case, package_version, run_case
-from benchmark.simulate import open_loop, worst_status
-from benchmark.storage import atomic_write_text
+from benchmark.run.metrics import metrics
+from benchmark.run.runner import Case, run_case
+from benchmark.run.simulate import open_loop, worst_status
+from benchmark.store.metadata import machine, now_iso, package_version, solver_versions
+from benchmark.store.storage import atomic_write_text
 from benchmark.tables import markdown_grid
 from formulations import mintoc
 from formulations.problem import Problem

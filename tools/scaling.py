@@ -36,8 +36,8 @@ import pandas as pd
 
 import formulations
 import solvers
-from benchmark.metrics import metrics
-from benchmark.simulate import closed_loop, worst_status
+from benchmark.run.metrics import metrics
+from benchmark.run.simulate import closed_loop, worst_status
 from benchmark.tables import markdown_grid
 
 CONFIGS = {

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 import solvers
-from benchmark.simulate import closed_loop, open_loop
+from benchmark.run.simulate import closed_loop, open_loop
 from solvers.base import STATUSES
 from tests_helpers import bench_info
 

@@ -26,7 +26,7 @@ from __future__ import annotations
 import pytest
 
 import formulations
-from benchmark.simulate import closed_loop, open_loop
+from benchmark.run.simulate import closed_loop, open_loop
 from tests_helpers import DEFAULTS_TIMES, bench_info
 from tools.defaults_study import CONFIGS, compile_config, interleaved
 

@@ -24,7 +24,7 @@ import pytest
 
 import formulations
 import solvers
-from benchmark.simulate import closed_loop
+from benchmark.run.simulate import closed_loop
 from tests_helpers import bench_info
 
 BASELINE = "sur[preset=paper]"

@@ -14,9 +14,9 @@ import itertools
 
 import pytest
 
-from benchmark.executor import execute_isolated, start_fork_server
-from benchmark.runner import Case
-from benchmark.storage import ResultsStore
+from benchmark.run.executor import execute_isolated, start_fork_server
+from benchmark.run.runner import Case
+from benchmark.store.storage import ResultsStore
 
 ROUNDS = {"fresh interpreter": 6, "fork server": 25}
 seeds = itertools.count()

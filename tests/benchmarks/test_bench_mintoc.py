@@ -9,8 +9,8 @@ import pytest
 
 import formulations
 import solvers
-from benchmark.simulate import open_loop
-from benchmark.suite import SuiteError, builtin_suite
+from benchmark.planning.suite import SuiteError, builtin_suite
+from benchmark.run.simulate import open_loop
 from tests_helpers import bench_info
 
 

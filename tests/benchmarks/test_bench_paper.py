@@ -11,8 +11,8 @@ import pytest
 
 import formulations
 import solvers
-from benchmark.metrics import metrics
-from benchmark.simulate import closed_loop
+from benchmark.run.metrics import metrics
+from benchmark.run.simulate import closed_loop
 from solvers.rounding import is_sos1, sur
 
 

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import formulations
-from benchmark.simulate import open_loop
+from benchmark.run.simulate import open_loop
 from solvers.base import Compiled, Solution
 from solvers.cia import cia
 from solvers.rounding import is_sos1, sur

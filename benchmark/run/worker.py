@@ -42,8 +42,8 @@ def run_folder(folder: str | os.PathLike) -> int:
     """Run the case of ``folder/case.json`` and write its trajectory, then its row; returns 0. A
     problem the fork server built before this process was forked is used as it is
     (:data:`benchmark.runner.PROBLEMS`); the solver is constructed once, for the case's spec."""
+    from ..store.storage import atomic_write_text, json_default, write_parquet_atomic
     from .runner import Case, run_case
-    from .storage import atomic_write_text, json_default, write_parquet_atomic
 
     path = Path(folder)
     case = Case(**json.loads((path / "case.json").read_text(encoding="utf-8")))
@@ -77,9 +77,9 @@ class FreshWorker:
 
     @classmethod
     def start(cls, folder: Path, out: IO[bytes], env: dict[str, str]) -> FreshWorker:
-        """Start ``python -m benchmark.worker FOLDER`` in its own session, its output to ``out``."""
+        """Start ``python -m benchmark.run.worker FOLDER`` in its own session, its output to ``out``."""
         proc = subprocess.Popen(
-            [sys.executable, "-P", "-m", "benchmark.worker", str(folder)],
+            [sys.executable, "-P", "-m", "benchmark.run.worker", str(folder)],
             stdin=subprocess.DEVNULL,
             stdout=out,
             stderr=subprocess.STDOUT,

@@ -1,4 +1,4 @@
-"""``miocp-bench compare``: results folders (or two pytest-benchmark JSON files) in, conclusions out.
+"""Results folders (or two pytest-benchmark JSON files) in, the tables of ``miocp-bench compare`` out.
 
 One folder: performance profiles of solve time and cost over its instances, a summary per
 configuration (status counts, shifted geometric mean of solve_s, medians and IQRs, wins, the
@@ -7,10 +7,10 @@ virtual best; for solvers that record their search, the median time to a first i
 Several folders: the same over all of them with each configuration labelled by its folder
 (``before:cia``), and regression checks of every later folder against the first
 (``--fail-on cost:+1%``), which leave out the runs whose problem changed between the folders
-(:mod:`benchmark.problem_changes`) unless asked to compare them anyway. The computations are
-:mod:`benchmark.compare`; this module loads,
-checks, and writes the tables (CSV, Markdown, LaTeX) and the metadata; figures are drawn above
-this layer (:mod:`reports.profiles`).
+(:mod:`benchmark.analysis.problem_changes`) unless asked to compare them anyway. The computations
+are :mod:`benchmark.analysis.statistics`; this module loads, checks, and writes the tables (CSV,
+Markdown, LaTeX) and the metadata; the command's arguments and output are
+:mod:`miocp_bench.compare`, the figures are drawn above this layer (:mod:`reports.profiles`).
 """
 
 from __future__ import annotations
@@ -26,11 +26,11 @@ import pandas as pd
 import solvers
 from formulations.errors import MiocpBenchError
 
-from . import compare, problem_changes
-from .folder_files import remove_file
-from .metadata import now_iso
-from .storage import CorruptResults, atomic_write_text, check_folder, json_default
-from .tables import latex_grid, markdown_grid
+from ..store.folder_files import remove_file
+from ..store.metadata import now_iso
+from ..store.storage import CorruptResults, atomic_write_text, check_folder, json_default
+from ..tables import latex_grid, markdown_grid
+from . import problem_changes, statistics
 
 __all__ = [
     "CompareError",
@@ -136,17 +136,17 @@ def anytime_traces(directory: Path, rows: pd.DataFrame) -> dict[str, list]:
 
 
 def with_anytime(summary: pd.DataFrame, rows: pd.DataFrame, traces: dict[str, list]) -> pd.DataFrame:
-    """A summary (:func:`benchmark.compare.summary` of ``rows``) with the median time to a first
+    """A summary (:func:`benchmark.analysis.statistics.summary` of ``rows``) with the median time to a first
     incumbent and to a 1 % gap per configuration, from the runs' anytime ``traces`` (by run id)."""
     if not traces:
         return summary
-    times = [(run_id, *compare.anytime_times(trace)) for run_id, trace in traces.items()]
-    anytime = pd.DataFrame(times, columns=["run_id", *compare.ANYTIME_COLUMNS])
-    keyed = compare.with_keys(rows)
+    times = [(run_id, *statistics.anytime_times(trace)) for run_id, trace in traces.items()]
+    anytime = pd.DataFrame(times, columns=["run_id", *statistics.ANYTIME_COLUMNS])
+    keyed = statistics.with_keys(rows)
     medians = (
         keyed[["run_id", "config"]]
         .merge(anytime, on="run_id")
-        .groupby("config")[list(compare.ANYTIME_COLUMNS)]
+        .groupby("config")[list(statistics.ANYTIME_COLUMNS)]
         .median()
     )
     merged = summary.merge(medians, left_on="config", right_index=True, how="left")
@@ -183,7 +183,7 @@ def _regression_check(
     result: Comparison,
     frames: Sequence[pd.DataFrame],
     labels: Sequence[str],
-    limits: Sequence[compare.Threshold],
+    limits: Sequence[statistics.Threshold],
     allow: bool,
 ) -> None:
     """Every later folder against the first: regressions, runs in one folder only, changed problems."""
@@ -200,8 +200,8 @@ def _regression_check(
             why = f"of {label} whose problem is not the one of {labels[0]}"
             result.problems.append(_left_out("the regression check", len(changes), why, allow))
         checked = frame if allow else problem_changes.without(frame, changes)
-        result.regressions += [f"{label}: {line}" for line in compare.regressions(frames[0], checked, limits)]
-        gone, new = compare.unmatched(frames[0], frame)
+        result.regressions += [f"{label}: {line}" for line in statistics.regressions(frames[0], checked, limits)]
+        gone, new = statistics.unmatched(frames[0], frame)
         result.unmatched += [f"{label}: only in {labels[0]}: {key}" for key in gone]
         result.unmatched += [f"{label}: only in {label}: {key}" for key in new]
 
@@ -218,7 +218,7 @@ def _paired(result: Comparison, rows: pd.DataFrame, pair: tuple[str, str], label
         result.problems.append(_left_out("the paired test", int(mask.sum()), why, allow))
         if not allow:
             rows = rows[~mask]
-    result.paired = compare.paired_test(rows, a, b)
+    result.paired = statistics.paired_test(rows, a, b)
 
 
 def compare_folders(
@@ -239,17 +239,17 @@ def compare_folders(
     frames = [_load(path) for path in paths]
     labels = _labels(paths)
     try:
-        limits = [compare.parse_threshold(text) for text in thresholds]
+        limits = [statistics.parse_threshold(text) for text in thresholds]
         rows = _pooled(frames, labels)
-        ratios = {metric: compare.performance_ratios(rows, metric) for metric in ("time", "cost")}
-        keyed = compare.with_keys(rows)
+        ratios = {metric: statistics.performance_ratios(rows, metric) for metric in ("time", "cost")}
+        keyed = statistics.with_keys(rows)
         traces = _traces_of(paths, frames, labels)
         result = Comparison(
             folders=[str(p) for p in paths],
             rows=keyed,
-            profiles=pd.concat([compare.profile(r, m) for m, r in ratios.items()], ignore_index=True),
-            summary=with_anytime(compare.summary(rows, shift_s), rows, traces),
-            seeds=compare.seed_statistics(rows),
+            profiles=pd.concat([statistics.profile(r, m) for m, r in ratios.items()], ignore_index=True),
+            summary=with_anytime(statistics.summary(rows, shift_s), rows, traces),
+            seeds=statistics.seed_statistics(rows),
         )
         for label, frame in zip(labels, frames):
             result.problems += problem_changes.mixed_lines(frame, label)
@@ -271,8 +271,8 @@ def compare_benchmark_files(before: str | Path, after: str | Path, thresholds: S
         except (OSError, ValueError) as exc:
             raise CompareError(f"compare: {path}: not a readable pytest-benchmark JSON file ({exc})") from None
     try:
-        limits = [compare.parse_threshold(text, compare.BENCHMARK_METRICS) for text in thresholds]
-        return compare.benchmark_json_regressions(documents[0], documents[1], limits)
+        limits = [statistics.parse_threshold(text, statistics.BENCHMARK_METRICS) for text in thresholds]
+        return statistics.benchmark_json_regressions(documents[0], documents[1], limits)
     except ValueError as exc:
         raise CompareError(f"compare: {exc}") from None
 
@@ -290,7 +290,7 @@ def _grid(frame: pd.DataFrame, columns: Sequence[str]) -> tuple[list[str], list[
 
 def summary_markdown(result: Comparison) -> str:
     """The summary table as Markdown (the shift of the geometric mean in a line under it)."""
-    columns, cells = _grid(result.summary, compare.SUMMARY_COLUMNS)
+    columns, cells = _grid(result.summary, statistics.SUMMARY_COLUMNS)
     escaped = [[c.replace("|", "\\|") for c in row] for row in cells]
     shift = result.summary.attrs.get("shift_s", float("nan"))
     return markdown_grid(columns, escaped) + f"\n\nsgm_solve_s: shifted geometric mean of solve_s, shift {shift:g} s."
@@ -306,7 +306,7 @@ def write_tables(result: Comparison, out: str | Path, command: str = "") -> list
         "profiles.csv": result.profiles.to_csv(index=False),
         "summary.csv": result.summary.to_csv(index=False),
         "summary.md": summary_markdown(result) + "\n",
-        "summary.tex": latex_grid(*_grid(result.summary, compare.SUMMARY_COLUMNS)) + "\n",
+        "summary.tex": latex_grid(*_grid(result.summary, statistics.SUMMARY_COLUMNS)) + "\n",
         "seeds.csv": result.seeds.to_csv(index=False),
     }
     if result.paired is not None:

@@ -44,10 +44,10 @@ from formulations.spec import options_json
 from solvers import hooks
 from solvers.base import NOTICE_ENV, available_cores
 
-from .contract import IDENTITY_COLUMNS
+from ..contract import IDENTITY_COLUMNS
+from ..store.storage import ResultsStore
 from .forkserver import Forked, ForkServer, ForkServerError
 from .runner import Case, base_row, run_case
-from .storage import ResultsStore
 from .worker import FreshWorker
 
 NOTICES_FILE = "notices.txt"

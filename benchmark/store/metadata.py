@@ -22,11 +22,19 @@ from pathlib import Path
 
 import pandas as pd
 
+from ..tables import scenario_labels
 from .inputs import InputError, loads_json, read_text
 from .storage import atomic_write_text
-from .tables import scenario_labels
 
 SOLVER_PACKAGES = ("casadi", "pyomo", "highspy", "pyscipopt", "numba", "numpy", "pandas", "distributed")
+
+
+def package_version() -> str:
+    """The installed version of miocp-bench (``unknown`` when it runs from a source tree)."""
+    try:
+        return version("miocp-bench")
+    except PackageNotFoundError:
+        return "unknown"
 
 
 def now_iso() -> str:
@@ -66,8 +74,6 @@ def solver_versions() -> dict[str, str]:
 
 def invocation(command: str, suite: str, jobs: int, scheduler: str | None, n_cases: int, n_skipped: int) -> dict:
     """The metadata of one ``miocp-bench run`` (``finished_at`` is filled in by :func:`record`)."""
-    from .runner import package_version
-
     return {
         "command": command,
         "suite": suite,

@@ -27,7 +27,7 @@ from scipy import stats
 
 from formulations.spec import spec_label
 
-from .contract import (
+from ..contract import (
     KEY_COLUMNS,
     RATIO_COLUMNS,
     RESULT_METRICS,
@@ -35,7 +35,7 @@ from .contract import (
     SUMMARY_METRICS,
     SUMMARY_STATUSES,
 )
-from .tables import scenario_labels
+from ..tables import scenario_labels
 
 __all__ = [
     "config_label",

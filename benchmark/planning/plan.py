@@ -13,9 +13,9 @@ from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
-from .inputs import InputError, loads_json, read_text
-from .runner import Case, suite_cases
-from .storage import atomic_write_text
+from ..run.runner import Case, expand
+from ..store.inputs import InputError, loads_json, read_text
+from ..store.storage import atomic_write_text
 from .suite import Suite, SuiteError, check_repetitions, check_timeout, scenario_entry, table_solver_spec
 
 PLAN_FILE = "plan.json"
@@ -30,6 +30,15 @@ _RESUME_ROOM = 1_000
 """A plan is written only when it is this much below MAX_PLAN_BYTES: room for the ``--timeout``
 a later ``--resume`` may store in it."""
 MAX_TEXT_CHARS = 10_000
+
+
+def suite_cases(suite: Suite) -> list[Case]:
+    """Every case of a suite: each matrix expanded, times the repetitions (seeds 0 .. n-1), in order."""
+    cases: dict[str, Case] = {}
+    for matrix in suite.matrices:
+        for case in expand(matrix.scenarios, matrix.solvers, matrix.mode, range(suite.repetitions)):
+            cases.setdefault(case.run_id, case)
+    return list(cases.values())
 
 
 @dataclass

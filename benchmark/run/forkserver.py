@@ -40,7 +40,7 @@ from typing import NoReturn
 
 from . import worker
 
-PRELOAD = ("benchmark.runner", "benchmark.storage", "pyarrow.parquet")
+PRELOAD = ("benchmark.run.runner", "benchmark.store.storage", "pyarrow.parquet")
 """Imported by the server before it forks anything; none of them starts a thread (checked)."""
 PROCESS_FILE = "process.json"
 START_TIMEOUT_S = 120.0
@@ -320,7 +320,7 @@ class ForkServer:
         with theirs:
             try:
                 proc = subprocess.Popen(
-                    [sys.executable, "-P", "-m", "benchmark.forkserver", str(theirs.fileno())],
+                    [sys.executable, "-P", "-m", "benchmark.run.forkserver", str(theirs.fileno())],
                     stdin=subprocess.PIPE,
                     stdout=subprocess.DEVNULL,
                     stderr=subprocess.DEVNULL,

@@ -2,7 +2,7 @@
 
 Call it from Python (each ``check_*`` raises AssertionError naming the breach, or skips)::
 
-    from benchmark.problem_check import check_all
+    from benchmark.checks.problem_check import check_all
     check_all("mypkg.problems:build[horizon_s=4]")
 
 or run it in your CI as pytest tests, with one test file that star-imports them and says which
@@ -10,7 +10,7 @@ scenario(s) to check (registered names, templates' instances, ``module:function`
 
     # tests/test_my_problem_conformance.py
     import pytest
-    from benchmark.problem_check import *  # noqa: F401,F403 - the test_* functions
+    from benchmark.checks.problem_check import *  # noqa: F401,F403 - the test_* functions
 
     @pytest.fixture(params=["switched_double_integrator", "switched_double_integrator[v_max_mps=2]"])
     def scenario_spec(request):
@@ -36,8 +36,8 @@ import solvers
 from formulations.problem import Problem
 from solvers.status import PLANNED
 
-from .metrics import metrics
-from .simulate import closed_loop, open_loop
+from ..run.metrics import metrics
+from ..run.simulate import closed_loop, open_loop
 
 __all__ = [
     "CLOSED_LOOP_STEPS",

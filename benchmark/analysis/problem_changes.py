@@ -20,8 +20,8 @@ import pandas as pd
 
 from formulations.fingerprint import split_fingerprint
 
-from .compare import with_keys
-from .tables import scenario_labels
+from ..tables import scenario_labels
+from .statistics import with_keys
 
 __all__ = [
     "COLUMN",

@@ -16,7 +16,6 @@ import time
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field, fields
 from datetime import UTC, datetime
-from importlib.metadata import PackageNotFoundError, version
 from typing import Any
 
 import numpy as np
@@ -32,19 +31,11 @@ from formulations.registry import ProblemPluginError
 from formulations.spec import ScenarioSpec, canonical_text, options_json
 from solvers import SolverSpec
 
-from .contract import ResultRow
-from .inputs import MAX_NAME_CHARS
+from ..contract import ResultRow
+from ..store.inputs import MAX_NAME_CHARS
+from ..store.metadata import package_version
 from .metrics import metrics
 from .simulate import MODES, NoPlanError, PlantStateError, Trajectory, closed_loop, open_loop, worst_status
-from .suite import Suite
-
-
-def package_version() -> str:
-    try:
-        return version("miocp-bench")
-    except PackageNotFoundError:
-        return "unknown"
-
 
 _FILE_SAFE = re.compile(r"[^A-Za-z0-9_.\-]")
 
@@ -244,15 +235,6 @@ def expand(
             cases += [Case.of(scenario, v, mode, seed) for v in _variants(spec, problem) for seed in seeds]
     unique = {c.run_id: c for c in cases}  # a case asked for twice runs once
     return list(unique.values())
-
-
-def suite_cases(suite: Suite) -> list[Case]:
-    """Every case of a suite: each matrix expanded, times the repetitions (seeds 0 .. n-1), in order."""
-    cases: dict[str, Case] = {}
-    for matrix in suite.matrices:
-        for case in expand(matrix.scenarios, matrix.solvers, matrix.mode, range(suite.repetitions)):
-            cases.setdefault(case.run_id, case)
-    return list(cases.values())
 
 
 def _row_case(row: Mapping[str, Any]) -> Case | None:

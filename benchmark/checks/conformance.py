@@ -8,7 +8,7 @@ test file that star-imports the tests and says which solver(s) to check::
 
     # tests/test_myplugin_conformance.py (a basename of its own: pytest needs unique test module names)
     import pytest
-    from benchmark.testing import *  # noqa: F401,F403 - the test_* functions
+    from benchmark.checks.testing import *  # noqa: F401,F403 - the test_* functions
 
     @pytest.fixture(params=["greedy"])   # registered names or module:Class paths
     def solver_name(request):
@@ -70,8 +70,8 @@ from solvers import registry
 from solvers.base import Availability, Capabilities, Compiled, Solution, Solver, SolverError
 from solvers.status import PLANNED, STATUSES
 
-from .metrics import metrics
-from .simulate import _valid_plan, closed_loop, open_loop  # the harness's own rules, so the two cannot drift
+from ..run.metrics import metrics
+from ..run.simulate import _valid_plan, closed_loop, open_loop  # the harness's own rules, so the two cannot drift
 
 __all__ = [
     "DEFAULT_BUDGET_S",

@@ -5,7 +5,7 @@ fixture and skips with the check's reason where it raises :class:`~benchmark.con
 A plugin star-imports them into a test module of its own and defines ``solver_name``::
 
     import pytest
-    from benchmark.testing import *  # noqa: F401,F403 - the test_* functions
+    from benchmark.checks.testing import *  # noqa: F401,F403 - the test_* functions
 
     @pytest.fixture(params=["greedy"])
     def solver_name(request):

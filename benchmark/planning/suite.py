@@ -45,8 +45,8 @@ from formulations.spec import (
 )
 from solvers import SolverSpec
 
-from .inputs import InputError, loads_toml, read_text
-from .simulate import MODES
+from ..run.simulate import MODES
+from ..store.inputs import InputError, loads_toml, read_text
 
 __all__ = [
     "Suite",

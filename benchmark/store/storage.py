@@ -26,7 +26,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from .contract import (
+from ..contract import (
     COLUMN_DTYPES,
     EXTRA_COLUMNS,
     FLOAT_COLUMNS,

@@ -22,27 +22,9 @@ from pyarrow import ArrowException
 
 import formulations
 import solvers
-from formulations.errors import MiocpBenchError
-from formulations.problem import ProblemError
-from formulations.registry import ProblemPluginError
-from formulations.spec import ScenarioSpec
-from solvers.base import SolverError
-
-from .contract import SOLVE_COLUMNS
-from .executor import DaskExecutor, LocalExecutor, SchedulerError, run_cases
-from .folder_files import check_file, open_file
-from .inputs import InputError
-from .lock import FolderBusy, FolderLock
-from .metadata import invocation, now_iso, problem_fingerprints, record
-from .plan import PLAN_FILE, RunPlan
-from .progress import Progress
-from .runner import Case, build_problem, file_name_part, run_case, stored_identities
-from .scenario_record import built_records
-from .show import describe
-from .simulate import MODES
-from .storage import CorruptResults, ResultsStore, atomic_write_text, check_folder, json_default, normalise
-from .suite import (
-    SuiteError,
+from benchmark.contract import SOLVE_COLUMNS
+from benchmark.planning.plan import PLAN_FILE, RunPlan
+from benchmark.planning.suite import (
     builtin_suite,
     builtin_suites,
     check_solver_spec,
@@ -52,13 +34,30 @@ from .suite import (
     scenario_entry,
     scenarios_of_problems,
 )
-from .tables import markdown_table
+from benchmark.run.executor import DaskExecutor, LocalExecutor, run_cases
+from benchmark.run.progress import Progress
+from benchmark.run.runner import Case, build_problem, file_name_part, run_case, stored_identities
+from benchmark.run.scenario_record import built_records
+from benchmark.run.simulate import MODES
+from benchmark.store.folder_files import check_file, open_file
+from benchmark.store.lock import FolderLock
+from benchmark.store.metadata import invocation, now_iso, problem_fingerprints, record
+from benchmark.store.storage import (
+    CorruptResults,
+    ResultsStore,
+    atomic_write_text,
+    check_folder,
+    json_default,
+    normalise,
+)
+from benchmark.tables import markdown_table
+from formulations.errors import MiocpBenchError
+from formulations.registry import ProblemPluginError
+from formulations.spec import ScenarioSpec
 
-PROG = "miocp-bench"
-
-
-class UsageError(MiocpBenchError):
-    """Bad command-line input: printed as one line, exit code 2."""
+from . import compare
+from .errors import PROG, UsageError
+from .show import describe
 
 
 class _Parser(argparse.ArgumentParser):
@@ -103,23 +102,7 @@ def _parser() -> argparse.ArgumentParser:
     solve.add_argument("--N", type=int, dest="n_intervals", help="number of intervals")
     solve.add_argument("--integrator", choices=("euler", "rk4"), help="discretisation of the problem")
     solve.add_argument("--json", action="store_true", help="print the row as one JSON object")
-    cmp = sub.add_parser("compare", help="profiles, summary, seed statistics and regression checks of results folders")
-    cmp.add_argument("inputs", nargs="+", metavar="DIR", help="results folders (or two pytest-benchmark JSON files)")
-    cmp.add_argument("--out", default="compare", help="where the tables and figures go (default: compare)")
-    cmp.add_argument(
-        "--fail-on",
-        action="append",
-        default=[],
-        metavar="METRIC:+X%",
-        help="exit 1 if a later folder is worse than the first beyond this (cost:+1%%, switches:+0; repeatable)",
-    )
-    cmp.add_argument("--pair", nargs=2, metavar=("A", "B"), help="Wilcoxon signed-rank test of config B against A")
-    cmp.add_argument(
-        "--allow-problem-change",
-        action="store_true",
-        help="check runs whose problem changed under one name too (default: --fail-on and --pair leave them out)",
-    )
-    cmp.add_argument("--shift-s", type=float, default=1.0, help="shift of the geometric mean of solve_s (default: 1)")
+    compare.add_parser(sub)
     report = sub.add_parser("report", help="render report.html from a results folder or a pytest-benchmark JSON")
     report.add_argument("directory", nargs="?", help="results folder")
     report.add_argument("-o", "--output", help="output file (default: DIR/report.html)")
@@ -170,10 +153,7 @@ def _cmd_list() -> int:
 
 
 def _cmd_show(args: argparse.Namespace) -> int:
-    try:
-        print(describe(args.name))
-    except ProblemError as exc:
-        raise UsageError(str(exc)) from None
+    print(describe(args.name))
     return 0
 
 
@@ -209,11 +189,8 @@ def _plan(args: argparse.Namespace) -> RunPlan:
             raise UsageError(f"{name}: must be >= 1, got {value}")
     if args.timeout is not None and not (math.isfinite(args.timeout) and args.timeout > 0):
         raise UsageError(f"--timeout: must be a positive number of seconds, got {args.timeout}")
-    try:
-        with reading_once():  # a solver in the suite and in --solver is read once
-            return _read_plan(args, directory, argv)
-    except (ProblemError, SolverError, SuiteError, InputError) as exc:
-        raise UsageError(str(exc)) from None
+    with reading_once():  # a solver in the suite and in --solver is read once
+        return _read_plan(args, directory, argv)
 
 
 def _read_plan(args: argparse.Namespace, directory: Path, argv: list[str]) -> RunPlan:
@@ -286,8 +263,6 @@ def _open_store(directory: Path, command: str) -> ResultsStore:
     folder checked, before anything is written."""
     try:
         return ResultsStore(directory, command)
-    except FolderBusy as exc:
-        raise UsageError(str(exc)) from None
     except CorruptResults as exc:
         raise UsageError(f"corrupted results folder: {exc}") from None
 
@@ -306,8 +281,8 @@ def _check_outputs(args: argparse.Namespace, plan: RunPlan) -> None:
             from reports import check_render
 
             check_render(directory)
-    except MiocpBenchError as exc:  # CorruptResults, or the report's ReportError
-        raise UsageError(f"corrupted results folder: {exc}" if isinstance(exc, CorruptResults) else str(exc)) from None
+    except CorruptResults as exc:  # the report's ReportError is the error line as it is
+        raise UsageError(f"corrupted results folder: {exc}") from None
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
@@ -424,18 +399,15 @@ def _solve_scenario(args: argparse.Namespace) -> ScenarioSpec:
 
 
 def _cmd_solve(args: argparse.Namespace) -> int:
-    try:
-        scenario = _solve_scenario(args)
-        solver = check_solver_spec(args.solver, "--solver")
-    except (ProblemError, SolverError, SuiteError) as exc:
-        raise UsageError(str(exc)) from None
+    scenario = _solve_scenario(args)
+    solver = check_solver_spec(args.solver, "--solver")
     case = Case.of(scenario, solver, "open_loop", 0)
     try:
         problem = build_problem(case)
     except ProblemPluginError:
-        problem = None  # a broken problem plugin: run_case below gives its error row
-    except ProblemError as exc:  # it names the scenario and its options
-        raise UsageError(str(exc)) from None
+        problem = (
+            None  # a broken problem plugin: run_case below gives its error row; another ProblemError is the error line
+        )
     row, _ = run_case(case, problem)
     if args.json:
         print(_json_row(row))
@@ -467,51 +439,11 @@ def _cmd_report(args: argparse.Namespace) -> int:
             lock.acquire()  # it writes into the folder: not while a run writes there
         check_folder(directory)  # the folder check of --resume
         print(reports.render(directory, output))
-    except (FolderBusy, reports.ReportError) as exc:
-        raise UsageError(str(exc)) from None
     except CorruptResults as exc:
         raise UsageError(f"corrupted results folder: {exc}") from None
     finally:
         lock.release()
     return 0
-
-
-def _cmd_compare(args: argparse.Namespace) -> int:
-    from benchmark.comparison import (
-        CompareError,
-        compare_benchmark_files,
-        compare_folders,
-        summary_markdown,
-        write_tables,
-    )
-
-    inputs = [Path(p) for p in args.inputs]
-    if not args.shift_s >= 0:
-        raise UsageError(f"--shift-s: must be >= 0, got {args.shift_s}")
-    try:
-        if all(p.suffix == ".json" and p.is_file() for p in inputs):
-            if len(inputs) != 2:
-                raise UsageError("compare: give two pytest-benchmark JSON files (before, after)")
-            lines = compare_benchmark_files(inputs[0], inputs[1], args.fail_on)
-            print("\n".join(lines) if lines else "no regressions")
-            return 1 if lines and args.fail_on else 0
-        pair = tuple(args.pair) if args.pair else None
-        result = compare_folders(inputs, args.fail_on, pair, args.shift_s, args.out, args.allow_problem_change)
-        written = write_tables(result, args.out, " ".join([PROG, *args.argv]))
-    except CompareError as exc:
-        raise UsageError(str(exc).removeprefix("compare: ")) from None
-    import reports.profiles
-
-    written += reports.profiles.write_profile_figures(result.profiles, Path(args.out) / "figures")
-    print(summary_markdown(result))
-    for line in result.problems:
-        print(line)
-    for line in result.unmatched:
-        print(f"not compared: {line}")
-    for line in result.regressions:
-        print(f"regression: {line}")
-    print(f"wrote {len(written)} files to {args.out}")
-    return 1 if result.regressions and args.fail_on else 0
 
 
 def _out(text: str) -> None:
@@ -544,9 +476,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         if args.command == "solve":
             return _cmd_solve(args)
         if args.command == "compare":
-            return _cmd_compare(args)
+            return compare.run(args)
         return _cmd_report(args)
-    except (UsageError, SchedulerError, CorruptResults) as exc:  # a link or FIFO met in a folder, too
+    except MiocpBenchError as exc:  # every refusal of the project (usage, problem, solver, suite, folder, cluster)
         print(f"{PROG}: error: {exc}", file=sys.stderr)
         return 2
     except BrokenPipeError:  # the reader of stdout left (``miocp-bench list | head``): it had what it wanted

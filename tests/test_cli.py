@@ -196,3 +196,30 @@ def test_the_run_table_shows_the_median_step_between_mean_and_max(tmp_path):
     assert len(step_ms) == row["n_steps"] == 6
     assert row["median_step_ms"] == pytest.approx(float(np.median(step_ms)), rel=1e-12)
     assert cells["median_step_ms"] == f"{np.median(step_ms):.4g}"
+
+
+def test_the_old_command_line_path_is_the_command_line():
+    """``benchmark.cli.main`` (the tutorials' and plugins' name of old) is the command itself, and
+    a patch of the old module reaches the command (it is the same module)."""
+    import benchmark.cli
+    import benchmark.runner
+    import miocp_bench.cli
+    from benchmark.run import runner
+
+    assert benchmark.cli is miocp_bench.cli and benchmark.cli.main is miocp_bench.cli.main
+    assert benchmark.runner is runner
+
+
+def test_python_m_miocp_bench_and_the_version():
+    import subprocess
+    import sys
+    import tomllib
+    from pathlib import Path
+
+    import miocp_bench
+
+    done = subprocess.run([sys.executable, "-m", "miocp_bench", "--help"], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0 and done.stdout.startswith("usage: miocp-bench"), done.stderr
+    project = tomllib.loads((Path(__file__).resolve().parents[1] / "pyproject.toml").read_text())["project"]
+    assert miocp_bench.SOURCE_VERSION == project["version"]
+    assert miocp_bench.__version__ in (project["version"], miocp_bench.SOURCE_VERSION)

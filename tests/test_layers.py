@@ -181,3 +181,12 @@ def test_the_checker_sees_imports():
     assert "benchmark.run.worker" in GRAPH["benchmark.run.forkserver"]  # ``from . import worker``
     assert "benchmark.run" not in GRAPH["benchmark.run.forkserver"]  # ... names a module, not the __init__
     assert "reports.templating" in GRAPH["reports.pytest_benchmark"]
+
+
+def test_old_paths_are_aliases_of_their_layer():
+    """The modules kept at their old paths are recognised as aliases, so that they take their
+    target's layer (``benchmark.cli`` imports the command line, above reports, legitimately)."""
+    assert ALIASES["benchmark.cli"] == "miocp_bench.cli"
+    assert ALIASES["benchmark.runner"] == "benchmark.run.runner"
+    assert layer("benchmark.cli") == LAYER["miocp_bench"]
+    assert "benchmark.run.executor" not in ALIASES  # a module with code of its own is not an alias

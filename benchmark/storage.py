@@ -1,0 +1,10 @@
+"""Old path of :mod:`benchmark.store.storage`, kept so that plugins and scripts importing it here keep working.
+
+The name is the same module object (so a patched attribute is seen by the harness too).
+"""
+
+import sys
+
+from .store import storage
+
+sys.modules[__name__] = storage

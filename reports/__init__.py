@@ -150,7 +150,7 @@ def sections(
 
 
 FOLDER_FILES = ("results.parquet", "results.csv", "results.md", "metadata.json", "plan.json", ".lock")
-"""The results folder's own files (benchmark.storage, benchmark.lock), which a page must not replace;
+"""The results folder's own files (benchmark.storage, benchmark.store.lock), which a page must not replace;
 so must not its logs (``*.log``), hidden files (the manifest, temporary files) and trajectories."""
 
 

@@ -6,7 +6,7 @@ A render replaces what the renders before it wrote there, and only that: the man
 (``.report-files.pending``) names each file before it is written, so a render killed mid-way is
 cleaned up by the next one (every file it had started is removed, none is kept and worked around
 with a ``-2`` copy). Files are written atomically (a temporary file, then rename), through
-:func:`benchmark.folder_files.write_atomic`.
+:func:`benchmark.store.folder_files.write_atomic`.
 
 Before a render removes or writes anything, :func:`check_exports` checks what is there: every
 manifest and journal entry must be ``figures/NAME.svg|pdf`` or ``tables/NAME.csv|tex`` (no

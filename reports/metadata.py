@@ -4,7 +4,7 @@ The harness writes ``DIR/metadata.json`` (keys: ``command``, ``started_at``, ``f
 ``version``, ``machine`` {``cpu``, ``cores``, ``platform``, ``python``}, ``solver_versions``,
 ``jobs``, ``scheduler``, ``suite``, and ``invocations``: every run into the folder, resumes
 included; ``problem_fingerprints``, which the header does not show, and ``scenarios``, what the
-figures draw of each scenario; see benchmark/metadata.py).
+figures draw of each scenario; see benchmark/store/metadata.py).
 Every key is optional: what the file does not say is filled from the results rows (version,
 start times) or from the machine rendering the report, and the header says which machine it
 describes.
@@ -45,7 +45,7 @@ class RunMetadata:
     invocations: list[dict] = field(default_factory=list)
     """Earlier and later runs into the same folder (command, started_at, finished_at, jobs), when more than one."""
     scenarios: dict[str, dict] = field(default_factory=dict)
-    """What the runs recorded of each scenario for the figures, by label (:mod:`benchmark.scenario_record`)."""
+    """What the runs recorded of each scenario for the figures, by label (:mod:`benchmark.run.scenario_record`)."""
     directory: str = ""
     from_file: bool = False  # a readable metadata.json was found
     n_runs: int = 0

@@ -2,7 +2,7 @@
 
 Obstacles, safe distance, sensing radius and reference trajectories come from the problem's
 ``metadata`` (never copied numbers), so a scenario added later is drawn from its own definition:
-from the record a run stores of it (:mod:`benchmark.scenario_record`, ``metadata.json``
+from the record a run stores of it (:mod:`benchmark.run.scenario_record`, ``metadata.json``
 ``scenarios``), or, for a folder without one, from the problem built here. Everything is
 optional: a scenario that cannot be built, or whose metadata lacks a key, gets figures without
 that element.
@@ -65,7 +65,7 @@ def _lines(record: Mapping) -> Callable[[np.ndarray], np.ndarray] | None:
 
 
 def info_of_record(record: Mapping) -> ScenarioInfo:
-    """The report's view of a scenario from its record (:mod:`benchmark.scenario_record`, as a run
+    """The report's view of a scenario from its record (:mod:`benchmark.run.scenario_record`, as a run
     stores it in ``metadata.json``)."""
     obstacles = []
     for item in record.get("obstacles") or ():

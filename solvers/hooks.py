@@ -121,7 +121,7 @@ def limit_threads(solver: str, env: dict[str, str], cores: int) -> None:
 def explain_defaults(problem: Problem) -> list[tuple[str, str]]:
     """Hook ``Solver.explain_defaults(problem) -> str`` (classmethod; default: "").
 
-    Called by ``miocp-bench show SCENARIO`` (``benchmark.show``) on every registered solver,
+    Called by ``miocp-bench show SCENARIO`` (``miocp_bench.show``) on every registered solver,
     once the scenario's problem is built; the solver returns one line saying how its default
     options solve ``problem`` (what its automatic choices pick, and why), or "" to say nothing.
     Returns (solver name, its line) for each solver with something to say; a hook that raises

@@ -35,9 +35,9 @@ def test_the_docs_site_builds_with_warnings_as_errors_and_documents_the_public_a
                                   "formulations.Agent", "formulations.build"],
         "api/solvers.html": ["solvers.Solver", "solvers.Compiled", "solvers.Solution", "solvers.Capabilities",
                              "solvers.create", "solvers.get", "solvers.cia.BinApprox", "solvers.rounding.sur"],
-        "api/benchmark.html": ["benchmark.simulate.closed_loop", "benchmark.metrics.metrics",
-                               "benchmark.suite.parse_suite", "benchmark.storage.ResultsStore",
-                               "benchmark.compare.summary"],
+        "api/benchmark.html": ["benchmark.run.simulate.closed_loop", "benchmark.run.metrics.metrics",
+                               "benchmark.planning.suite.parse_suite", "benchmark.store.storage.ResultsStore",
+                               "benchmark.analysis.statistics.summary"],
         "api/reports.html": ["reports.render"],
     }  # fmt: skip
     for page, anchors in pages.items():

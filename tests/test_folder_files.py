@@ -1,4 +1,4 @@
-"""Every file the harness opens in a folder it writes goes through benchmark.folder_files: no link
+"""Every file the harness opens in a folder it writes goes through benchmark.store.folder_files: no link
 followed, no FIFO waited for, no path leaving the folder, no write before the checks, and renders
 that clean every file they started. Each test hashes every file under tmp_path (the folder and
 what lies beside it) before and after, so a write through a link or outside the folder fails it."""

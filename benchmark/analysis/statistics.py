@@ -64,7 +64,7 @@ WIN_TOLERANCE = 1e-9
 """A cost ratio within this of 1 is a win (ties are a win for every tied configuration)."""
 VIRTUAL_BEST = "virtual best"
 ANYTIME_COLUMNS = ("first_incumbent_s", "gap_1pct_s")
-"""What a summary gains from the runs' anytime traces (:func:`benchmark.comparison.with_anytime`):
+"""What a summary gains from the runs' anytime traces (:func:`benchmark.analysis.folders.with_anytime`):
 the median time to a first incumbent and to a gap of :data:`ANYTIME_GAP`."""
 SUMMARY_COLUMNS = (
     "config",

@@ -4,8 +4,8 @@
 ``timeout_s`` (then kills the worker's process group: a ``timeout`` row), and turns a worker that
 died (segfault, ``abort()``, out-of-memory kill) into an ``error`` row with the signal and the
 last lines the worker printed. It always returns a row. The worker is forked from a fork server
-(:mod:`benchmark.forkserver`: the harness's modules already imported, a run starts in
-milliseconds) when one is given, else it is a fresh interpreter, ``python -m benchmark.worker``.
+(:mod:`benchmark.run.forkserver`: the harness's modules already imported, a run starts in
+milliseconds) when one is given, else it is a fresh interpreter, ``python -m benchmark.run.worker``.
 
 Executors run many cases and yield each result as it finishes, so the caller stores it at once:
 :class:`LocalExecutor` (``--jobs N``: N worker processes at a time, forked from one fork server

@@ -6,7 +6,7 @@ process leads its own process group (a timeout kills the run and everything it s
 its output to the run's ``output.log``, and its exit status (a signal for a segfault or
 ``abort()``) goes back to the suite process, which turns it into a row as for a fresh worker.
 
-``python -P -m benchmark.forkserver FD`` is started by :meth:`ForkServer.start`, which writes on
+``python -P -m benchmark.run.forkserver FD`` is started by :meth:`ForkServer.start`, which writes on
 its stdin what else to prepare: the modules of the suite's scenarios and solvers, and the
 scenarios to build once (built-in ones that are not seeded, so every run of one starts from the
 same problem: each forked run gets a copy). Then the server checks that it runs a single thread
@@ -17,7 +17,7 @@ When the control socket closes (the suite process finished, or died of ``kill -9
 kills the process groups of the runs still going, reaps them and exits; each forked process also
 gets SIGKILL if the server dies first. The forked process reads ``process.json`` in the run
 folder (working folder, environment and import path of the suite process at the time of the run),
-then runs :func:`benchmark.worker.run_folder`.
+then runs :func:`benchmark.run.worker.run_folder`.
 """
 
 from __future__ import annotations
@@ -106,7 +106,7 @@ def _build(name: str, options: dict) -> None:
 
 
 def serve(ctrl_fd: int) -> None:
-    """The server's main loop (``python -m benchmark.forkserver FD``; on stdin the JSON of
+    """The server's main loop (``python -m benchmark.run.forkserver FD``; on stdin the JSON of
     :meth:`ForkServer.start`'s ``modules`` and ``problems``)."""
     ctrl = socket.socket(fileno=ctrl_fd)
     try:

@@ -1,5 +1,5 @@
-"""The worker process of one run: ``python -m benchmark.worker FOLDER``, or a process forked from
-the fork server (:mod:`benchmark.forkserver`), which calls :func:`run_folder` the same way.
+"""The worker process of one run: ``python -m benchmark.run.worker FOLDER``, or a process forked from
+the fork server (:mod:`benchmark.run.forkserver`), which calls :func:`run_folder` the same way.
 
 Reads ``FOLDER/case.json``, runs the case (:func:`benchmark.runner.run_case`) and writes
 ``FOLDER/trajectory.parquet`` then ``FOLDER/row.json`` (the row last: a row file present means the
@@ -55,7 +55,7 @@ def run_folder(folder: str | os.PathLike) -> int:
 
 
 def main(folder: str) -> int:
-    """The worker as a fresh interpreter (``python -m benchmark.worker FOLDER``)."""
+    """The worker as a fresh interpreter (``python -m benchmark.run.worker FOLDER``)."""
     die_with_parent()
     faulthandler.enable()  # a segfault prints the Python stack into the run's log
     return run_folder(folder)

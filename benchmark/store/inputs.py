@@ -35,11 +35,11 @@ def read_text(
     what: str,
     folder: str | Path | None = None,
     limit: int = MAX_FILE_BYTES,
-    limit_name: str = "benchmark.inputs.MAX_FILE_BYTES",
+    limit_name: str = "benchmark.store.inputs.MAX_FILE_BYTES",
 ) -> str:
     """The file's text, refusing more than ``limit`` bytes (read no further than that), the
     message naming the constant ``limit_name`` (plans have their own, sized from their case
-    limit). A file of a results ``folder`` is opened by :func:`benchmark.folder_files.open_file`
+    limit). A file of a results ``folder`` is opened by :func:`benchmark.store.folder_files.open_file`
     (inside it, no link: CorruptResults otherwise); a file the user named (``--config``) may be a
     link, but a FIFO or device is refused there too, not read."""
     path = Path(path)
@@ -75,9 +75,13 @@ def nesting(value: Any) -> int:
     return deepest
 
 
+def _too_deep(source: str) -> InputError:
+    return InputError(f"{source}: nested deeper than {MAX_NESTING} levels (benchmark.store.inputs.MAX_NESTING)")
+
+
 def _check_nesting(value: Any, source: str) -> Any:
     if nesting(value) > MAX_NESTING:
-        raise InputError(f"{source}: nested deeper than {MAX_NESTING} levels (benchmark.inputs.MAX_NESTING)")
+        raise _too_deep(source)
     return value
 
 
@@ -86,7 +90,7 @@ def loads_json(text: str, source: str) -> Any:
     try:
         return _check_nesting(json.loads(text), source)
     except RecursionError:
-        raise InputError(f"{source}: nested deeper than {MAX_NESTING} levels (benchmark.inputs.MAX_NESTING)") from None
+        raise _too_deep(source) from None
     except ValueError as exc:
         raise InputError(f"{source}: not valid JSON: {exc}") from None
 
@@ -96,7 +100,7 @@ def loads_toml(text: str, source: str) -> dict:
     try:
         return _check_nesting(tomllib.loads(text), source)
     except RecursionError:
-        raise InputError(f"{source}: nested deeper than {MAX_NESTING} levels (benchmark.inputs.MAX_NESTING)") from None
+        raise _too_deep(source) from None
     except tomllib.TOMLDecodeError as exc:
         raise InputError(f"{source}: not valid TOML: {exc}") from None
 

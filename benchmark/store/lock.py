@@ -7,7 +7,7 @@ command and start time, which the holder writes into the lock file). The lock is
 (``flock``): it ends with its process, so the lock of a process that was killed is taken over
 by the next writer without any clean-up. Worker processes do not inherit it.
 
-The lock file is opened like every file of the folder (:func:`benchmark.folder_files.open_file`):
+The lock file is opened like every file of the folder (:func:`benchmark.store.folder_files.open_file`):
 a ``.lock`` that is a link or not a regular file is refused (CorruptResults), never written through.
 
 Locks are advisory and local to one machine (``flock`` on a network file system may not be

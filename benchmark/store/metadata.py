@@ -8,7 +8,7 @@ in ``invocations``. The report prints them. ``problem_fingerprints`` is the fold
 invocation's: per scenario (its label, ``scenario[k=v]``) and seed, the ``problem_fingerprint`` of
 the problem its stored runs solved (:func:`problem_fingerprints`), as of the latest invocation's end.
 ``scenarios`` is the folder's too: per scenario label, what the report draws of it
-(:mod:`benchmark.scenario_record`), recorded by the invocation that built its problem for the plan.
+(:mod:`benchmark.run.scenario_record`), recorded by the invocation that built its problem for the plan.
 """
 
 from __future__ import annotations
@@ -108,7 +108,7 @@ def record(
 ) -> None:
     """Write ``current`` as the latest invocation of the folder, keeping earlier ones, ``problems``
     as the folder's ``problem_fingerprints`` (None: keep the file's) and ``scenarios`` (records of
-    :mod:`benchmark.scenario_record` by scenario label) over the file's."""
+    :mod:`benchmark.run.scenario_record` by scenario label) over the file's."""
     path = Path(directory) / "metadata.json"
     try:  # the store checked the file when it opened the folder (benchmark.storage.inspect_folder)
         before = loads_json(read_text(path, "metadata", folder=directory), str(path)) if path.exists() else {}

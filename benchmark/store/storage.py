@@ -2,14 +2,14 @@
 
 Rows are appended as runs finish and every file is written atomically (a temporary file of the
 writer's own in the same folder, then ``os.replace``), so a killed run loses nothing that had
-finished. One writer at a time holds the folder's lock (:mod:`benchmark.lock`). Layout of a
+finished. One writer at a time holds the folder's lock (:mod:`benchmark.store.lock`). Layout of a
 results folder::
 
     results.parquet, results.csv     all rows, columns in RESULT_COLUMNS order, dtypes COLUMN_DTYPES
                                      (the results contract: :mod:`benchmark.contract`)
     trajectories/<run_id>.parquet    per-sample trajectory of each run (TRAJECTORY_COLUMNS at least)
     plan.json, metadata.json         what the run was to do, and every invocation into the folder
-    .lock                            held by the writer (benchmark.lock)
+    .lock                            held by the writer (benchmark.store.lock)
 
 :func:`check_folder` is the one check of a folder that ``--resume``, ``report`` and a
 :class:`ResultsStore` apply before they read or write anything.
@@ -67,7 +67,7 @@ def json_default(value):
 
 def _atomic_write(path: Path, write: Callable[[str], None], folder: str | os.PathLike | None = None) -> None:
     """Write through a temporary file named after this process (``.NAME.<pid>.XXXX.tmp``), then
-    rename (:func:`benchmark.folder_files.write_atomic`: no link written through or replaced)."""
+    rename (:func:`benchmark.store.folder_files.write_atomic`: no link written through or replaced)."""
     write_atomic(path, write, folder=folder)
 
 
@@ -426,7 +426,7 @@ def _append_csv_line(path: Path, row: pd.DataFrame, header: list[str] | None) ->
 class ResultsStore:
     """A results folder that rows are appended to, one finished run at a time, by one writer.
 
-    Opening takes the folder's lock (:class:`benchmark.lock.FolderLock`: FolderBusy naming the
+    Opening takes the folder's lock (:class:`benchmark.store.lock.FolderLock`: FolderBusy naming the
     live holder) and checks the folder (:func:`inspect_folder`): a damaged folder raises
     CorruptResults before anything is written. Rows whose trajectory is missing are dropped from
     :attr:`run_ids` (``missing_trajectories``), so that ``--resume`` runs them again. Temporary files

@@ -2,7 +2,7 @@
 each round) in its own worker process and stores its row, as ``miocp-bench run`` does per run.
 
 Two ways of starting the worker, measured in the same session: ``fresh interpreter`` (``python -m
-benchmark.worker`` per run, the baseline: interpreter start and every import each time) and ``fork
+benchmark.run.worker`` per run, the baseline: interpreter start and every import each time) and ``fork
 server`` (forked from a server that imported the harness once; its start is outside the rounds,
 paid once per suite). extra_info holds the last round's row quality, the way and the mode.
 Target: the fork server's mean <= 0.1 s for the open-loop run on a 2-core machine.

@@ -39,7 +39,7 @@ def scenario_labels(rows: pd.DataFrame) -> pd.Series:
     return pd.Series([label(s, o) for s, o in zip(rows["scenario"], rows["scenario_options"])], index=rows.index)
 
 
-def markdown_table(rows: pd.DataFrame, columns: list[str] | None = None) -> str:
+def markdown_table(rows: pd.DataFrame, columns: Sequence[str] | None = None) -> str:
     """A Markdown table of the given columns (default TABLE_COLUMNS; absent ones are skipped). The
     scenario column shows the scenario's options (``egerstedt[n_intervals=20]``); ``seed`` is
     shown (after ``options``) when the rows hold several seeds, ``mode_violations`` when a run broke

@@ -1,7 +1,10 @@
-"""The ``miocp-bench`` command line: ``list``, ``show``, ``run``, ``solve`` and ``report``.
+"""The ``miocp-bench`` command line: ``list``, ``show``, ``run``, ``solve``, ``compare`` and ``report``.
 
 Bad input (an unknown scenario, solver or option) ends with exit code 2 and a one-line message
-on stderr, never a traceback. A run that fails inside a solver is a row with ``status = error``.
+on stderr, never a traceback: every error the project raises on purpose derives from
+:class:`~formulations.errors.MiocpBenchError`, and :func:`main` turns it into that line in one
+place (a command only rewords one where the context says more, "corrupted results folder: ...").
+A run that fails inside a solver is a row with ``status = error``.
 """
 
 from __future__ import annotations

@@ -72,7 +72,7 @@ def solver_versions() -> dict[str, str]:
     return found
 
 
-def invocation(command: str, suite: str, jobs: int, scheduler: str | None, n_cases: int, n_skipped: int) -> dict:
+def invocation(command: str, suite: str, jobs: int | None, scheduler: str | None, n_cases: int, n_skipped: int) -> dict:
     """The metadata of one ``miocp-bench run`` (``finished_at`` is filled in by :func:`record`)."""
     return {
         "command": command,

@@ -24,7 +24,7 @@ from tools import contract_docs
 
 ROOT = Path(__file__).resolve().parents[1]
 CONTRACT_NAMES = {c.name for c in contract.COLUMNS}
-CHECKS_OF_A_TRAJECTORY = ("benchmark/conformance.py", "benchmark/problem_check.py")
+CHECKS_OF_A_TRAJECTORY = ("benchmark/checks/conformance.py", "benchmark/checks/problem_check.py")
 """Modules that assert a few metrics of a solver's or a problem's trajectory are finite: they read
 no rows, so they are not held to the contract's selections."""
 
@@ -107,7 +107,7 @@ def _listed_columns(source: str) -> list[tuple[int, list[str]]]:
 def test_no_reader_or_writer_of_rows_lists_columns_of_its_own():
     """A list of columns outside the contract is a list that a new or renamed column misses: a
     table, comparison or report takes a named selection of :mod:`benchmark.contract` instead."""
-    paths = [p for package in ("benchmark", "reports") for p in sorted((ROOT / package).rglob("*.py"))]
+    paths = [p for package in ("benchmark", "reports", "miocp_bench") for p in sorted((ROOT / package).rglob("*.py"))]
     exempt = {ROOT / "benchmark" / "contract.py", *(ROOT / p for p in CHECKS_OF_A_TRAJECTORY)}
     listed = {
         str(p.relative_to(ROOT)): found

@@ -27,7 +27,7 @@ from reports.scenario import ScenarioInfo
 from solvers import hooks, registry
 
 ROOT = Path(__file__).resolve().parents[1]
-SCANNED = ("benchmark", "reports")
+SCANNED = ("benchmark", "reports", "miocp_bench")
 ENGLISH = {"fixed", "logic"}
 """Built-in names that are also ordinary words of the code (``Scenario.fixed``, ``FIXED_COLUMNS``,
 "modes fixed"): flagged only where a string is the name itself (a selection by name)."""
@@ -38,17 +38,17 @@ ALLOWED: dict[str, tuple[set[str] | None, str]] = {
         "the nsb family's figure hook (its miocp_bench.figures entry point's value, as a plugin family's "
         "would be), shipped here because it draws with the report's helpers (its figures: reports.nsb_figures)",
     ),
-    "benchmark/problem_check.py": (
+    "benchmark/checks/problem_check.py": (
         {"sur", "logic", "fixed"},
         "the problem check kit runs a scenario with the reference solvers its documentation names: an "
         "open-loop sur solve, the problem's logic supervisor (fixed in a first mode without one)",
     ),
-    "benchmark/conformance.py": (
+    "benchmark/checks/conformance.py": (
         {"nsb_encounter", "lotka_volterra"},
         "the solver conformance suite's instances are tiny members of the problem library, named as the "
         "test data they are",
     ),
-    "benchmark/testing.py": (
+    "benchmark/checks/testing.py": (
         {"nsb_encounter", "lotka_volterra"},
         "the conformance suite's bad-input tests, parametrised over those instances",
     ),

@@ -112,10 +112,9 @@ class Suite:
     ) -> Suite:
         """The suite with command-line selections applied to every matrix (empty = keep the suite's);
         a solver spec given as text is read (and checked) here."""
-        solver_specs = [check_solver_spec(spec, "--solver") for spec in solver_specs]
+        specs = tuple(check_solver_spec(spec, "--solver") for spec in solver_specs)
         matrices = tuple(
-            Matrix(tuple(scenarios) or m.scenarios, tuple(solver_specs) or m.solvers, mode or m.mode)
-            for m in self.matrices
+            Matrix(tuple(scenarios) or m.scenarios, specs or m.solvers, mode or m.mode) for m in self.matrices
         )
         for m in matrices:
             _check_mode(m.mode, "--mode")

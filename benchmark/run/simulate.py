@@ -214,8 +214,18 @@ class _Recorder:
 
     def __init__(self, problem: Problem):
         self.problem = problem
-        self.x, self.t, self.w, self.w_rel, self.u, self.p, self.p_true = [], [], [], [], [], [], []
-        self.step_ms, self.status, self.message, self.eta, self.relaxed = [], [], [], [], []
+        self.x: list[np.ndarray] = []  # per sample: the plant's state, time, inputs, parameters
+        self.t: list[float] = []
+        self.w: list[np.ndarray] = []
+        self.u: list[np.ndarray] = []
+        self.p: list[np.ndarray] = []
+        self.p_true: list[np.ndarray] = []
+        self.w_rel: list[np.ndarray] = []  # per step: what the solver returned
+        self.step_ms: list[float] = []
+        self.status: list[str] = []
+        self.message: list[str] = []
+        self.eta: list[float] = []
+        self.relaxed: list[float] = []
         self.fell_back: list[bool] = []  # per step: no plan of its own, the previous one applied
         self.last: Solution | None = None
         self.stage_cost: list[float] = []

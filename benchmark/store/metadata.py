@@ -111,7 +111,7 @@ def record(
     :mod:`benchmark.run.scenario_record` by scenario label) over the file's."""
     path = Path(directory) / "metadata.json"
     try:  # the store checked the file when it opened the folder (benchmark.storage.inspect_folder)
-        before = loads_json(read_text(path, "metadata", folder=directory), str(path)) if path.exists() else {}
+        before = loads_json(read_text(path, "metadata", folder=Path(directory)), str(path)) if path.exists() else {}
         earlier = before.get("invocations", [])
         kept = before.get("problem_fingerprints")
         drawn = before.get("scenarios")

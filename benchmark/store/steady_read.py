@@ -22,7 +22,7 @@ _T = TypeVar("_T")
 
 def file_versions(paths: Sequence[Path]) -> tuple:
     """Which version of each file is there: (inode, size, modification time), None if missing."""
-    versions = []
+    versions: list[tuple[int, int, int] | None] = []
     for path in paths:
         try:
             st = os.stat(path)

@@ -4,7 +4,7 @@ The harness writes ``DIR/metadata.json`` (keys: ``command``, ``started_at``, ``f
 ``version``, ``machine`` {``cpu``, ``cores``, ``platform``, ``python``}, ``solver_versions``,
 ``jobs``, ``scheduler``, ``suite``, and ``invocations``: every run into the folder, resumes
 included; ``problem_fingerprints``, which the header does not show, and ``scenarios``, what the
-figures draw of each scenario; see benchmark/metadata.py).
+figures draw of each scenario; see benchmark/store/metadata.py).
 Every key is optional: what the file does not say is filled from the results rows (version,
 start times) or from the machine rendering the report, and the header says which machine it
 describes.
@@ -19,10 +19,10 @@ from pathlib import Path
 
 import pandas as pd
 
-from benchmark.folder_files import CorruptResults
-from benchmark.inputs import InputError, loads_json, read_text
-from benchmark.metadata import machine as this_machine
-from benchmark.metadata import solver_versions as installed_versions
+from benchmark.store.folder_files import CorruptResults
+from benchmark.store.inputs import InputError, loads_json, read_text
+from benchmark.store.metadata import machine as this_machine
+from benchmark.store.metadata import solver_versions as installed_versions
 
 
 @dataclass
@@ -45,7 +45,7 @@ class RunMetadata:
     invocations: list[dict] = field(default_factory=list)
     """Earlier and later runs into the same folder (command, started_at, finished_at, jobs), when more than one."""
     scenarios: dict[str, dict] = field(default_factory=dict)
-    """What the runs recorded of each scenario for the figures, by label (:mod:`benchmark.scenario_record`)."""
+    """What the runs recorded of each scenario for the figures, by label (:mod:`benchmark.run.scenario_record`)."""
     directory: str = ""
     from_file: bool = False  # a readable metadata.json was found
     n_runs: int = 0

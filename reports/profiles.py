@@ -15,7 +15,7 @@ import numpy as np
 import pandas as pd
 from matplotlib.figure import Figure
 
-from benchmark.folder_files import write_atomic
+from benchmark.store.folder_files import write_atomic
 
 from .svg import STYLE, label, new_figure, to_svg
 

@@ -8,7 +8,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from benchmark.storage import RESULT_COLUMNS, load_results
+from benchmark.store.storage import RESULT_COLUMNS, load_results
 from tests_helpers import assert_usage_error, run_cli
 
 
@@ -127,8 +127,8 @@ def test_an_unwritable_out_folder_is_a_usage_error(tmp_path):
 
 def test_a_report_that_fails_is_a_message_and_the_results_stay(tmp_path, monkeypatch, capsys):
     import reports
-    from benchmark import cli
-    from benchmark.storage import check_folder
+    from benchmark.store.storage import check_folder
+    from miocp_bench import cli
 
     def broken(*args, **kwargs):
         raise RuntimeError("drawing failed")
@@ -148,7 +148,7 @@ def test_a_reader_that_leaves_early_is_not_an_error():
     import sys
 
     proc = subprocess.Popen(
-        [sys.executable, "-m", "benchmark.cli", "list"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, bufsize=0
+        [sys.executable, "-m", "miocp_bench", "list"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, bufsize=0
     )
     assert proc.stdout is not None and proc.stderr is not None
     first = proc.stdout.readline()
@@ -166,7 +166,7 @@ def test_a_run_whose_reader_leaves_early_still_runs_and_stores_everything(tmp_pa
 
     args = ["run", "--scenario", "nsb_encounter", "--mode", "open_loop", "--solver", "logic", "--solver", "fixed"]
     proc = subprocess.Popen(
-        [sys.executable, "-m", "benchmark.cli", *args, "--json", "--out", str(tmp_path)],
+        [sys.executable, "-m", "miocp_bench", *args, "--json", "--out", str(tmp_path)],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
     )
@@ -196,3 +196,30 @@ def test_the_run_table_shows_the_median_step_between_mean_and_max(tmp_path):
     assert len(step_ms) == row["n_steps"] == 6
     assert row["median_step_ms"] == pytest.approx(float(np.median(step_ms)), rel=1e-12)
     assert cells["median_step_ms"] == f"{np.median(step_ms):.4g}"
+
+
+def test_the_old_command_line_path_is_the_command_line():
+    """``benchmark.cli.main`` (the tutorials' and plugins' name of old) is the command itself, and
+    a patch of the old module reaches the command (it is the same module)."""
+    import benchmark.cli
+    import benchmark.runner
+    import miocp_bench.cli
+    from benchmark.run import runner
+
+    assert benchmark.cli is miocp_bench.cli and benchmark.cli.main is miocp_bench.cli.main
+    assert benchmark.runner is runner
+
+
+def test_python_m_miocp_bench_and_the_version():
+    import subprocess
+    import sys
+    import tomllib
+    from pathlib import Path
+
+    import miocp_bench
+
+    done = subprocess.run([sys.executable, "-m", "miocp_bench", "--help"], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0 and done.stdout.startswith("usage: miocp-bench"), done.stderr
+    project = tomllib.loads((Path(__file__).resolve().parents[1] / "pyproject.toml").read_text())["project"]
+    assert miocp_bench.SOURCE_VERSION == project["version"]
+    assert miocp_bench.__version__ in (project["version"], miocp_bench.SOURCE_VERSION)

@@ -17,8 +17,8 @@ import pytest
 
 import formulations
 import solvers
-from benchmark.metrics import metrics
-from benchmark.simulate import open_loop
+from benchmark.run.metrics import metrics
+from benchmark.run.simulate import open_loop
 from formulations.library.mintoc.fuller import FULLER_MULTIMODE_REFERENCE
 from formulations.library.mintoc.lotka_volterra import LOTKA_VOLTERRA_DWELL_REFERENCE, LOTKA_VOLTERRA_DWELL_S
 from formulations.library.mintoc.tanks import DOUBLE_TANK_MULTIMODE_REFERENCE, TANK_MIN_LEVEL, THREE_TANK_REFERENCE

@@ -13,8 +13,8 @@ from hypothesis import strategies as st
 
 import formulations
 import solvers
-from benchmark.metrics import metrics
-from benchmark.simulate import closed_loop
+from benchmark.run.metrics import metrics
+from benchmark.run.simulate import closed_loop
 from formulations.library.nsb.crossing import CrossingParams, build_crossing, crossing_reference_run, generate_crossing
 from formulations.library.nsb.field import FieldWorld, reference_run
 from formulations.library.nsb.paper import Obstacle

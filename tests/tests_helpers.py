@@ -96,7 +96,7 @@ def given_trajectory(problem: Problem, mode: str, t_s, x, w, u, p_true, step_ms,
     """A Trajectory of states, modes and controls given by hand (``p_true`` at each sample time, the
     measured ``p`` the same on each interval), every step ok, no relaxed controls, eta or relaxed
     objective: what the metrics read, without a solver."""
-    from benchmark.simulate import Trajectory
+    from benchmark.run.simulate import Trajectory
 
     n = len(w)
     return Trajectory(
@@ -122,7 +122,7 @@ def folder_without(folder: Path, row: dict, column: str) -> None:
     column dropped from results.parquet and results.csv."""
     import pandas as pd
 
-    from benchmark.storage import ResultsStore
+    from benchmark.store.storage import ResultsStore
 
     with ResultsStore(folder) as store:
         store.append(row)
@@ -157,15 +157,15 @@ QUICK_RUN_ARGS = [
 def run_cli(*args: str, cwd: str | os.PathLike | None = None, timeout: float = 600) -> subprocess.CompletedProcess:
     """Run the installed console script (the real entry point), capturing output."""
     exe = Path(sys.executable).with_name("miocp-bench")
-    cmd = [str(exe)] if exe.exists() else [sys.executable, "-m", "benchmark.cli"]
+    cmd = [str(exe)] if exe.exists() else [sys.executable, "-m", "miocp_bench"]
     env = {**os.environ, "PYTHONPATH": os.pathsep.join(filter(None, [str(TESTS), os.environ.get("PYTHONPATH")]))}
     return subprocess.run([*cmd, *args], capture_output=True, text=True, cwd=cwd, timeout=timeout, env=env)
 
 
 def bench_info(problem: Problem, traj) -> dict:
     """What every pytest-benchmark entry stores in ``extra_info``: the run's quality, not only its speed."""
-    from benchmark.metrics import metrics
-    from benchmark.simulate import worst_status
+    from benchmark.run.metrics import metrics
+    from benchmark.run.simulate import worst_status
 
     row = metrics(problem, traj)
     return {
@@ -206,7 +206,7 @@ def synthetic_folder(base: Path, target: Path, n_runs: int, seed: int = 0) -> Pa
 
     import pandas as pd
 
-    from benchmark.storage import check_folder, write_parquet_atomic
+    from benchmark.store.storage import check_folder, write_parquet_atomic
 
     rows = check_folder(base)
     (target / "trajectories").mkdir(parents=True)

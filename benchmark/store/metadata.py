@@ -8,7 +8,7 @@ in ``invocations``. The report prints them. ``problem_fingerprints`` is the fold
 invocation's: per scenario (its label, ``scenario[k=v]``) and seed, the ``problem_fingerprint`` of
 the problem its stored runs solved (:func:`problem_fingerprints`), as of the latest invocation's end.
 ``scenarios`` is the folder's too: per scenario label, what the report draws of it
-(:mod:`benchmark.scenario_record`), recorded by the invocation that built its problem for the plan.
+(:mod:`benchmark.run.scenario_record`), recorded by the invocation that built its problem for the plan.
 """
 
 from __future__ import annotations
@@ -22,11 +22,19 @@ from pathlib import Path
 
 import pandas as pd
 
+from ..tables import scenario_labels
 from .inputs import InputError, loads_json, read_text
 from .storage import atomic_write_text
-from .tables import scenario_labels
 
 SOLVER_PACKAGES = ("casadi", "pyomo", "highspy", "pyscipopt", "numba", "numpy", "pandas", "distributed")
+
+
+def package_version() -> str:
+    """The installed version of miocp-bench (``unknown`` when it runs from a source tree)."""
+    try:
+        return version("miocp-bench")
+    except PackageNotFoundError:
+        return "unknown"
 
 
 def now_iso() -> str:
@@ -64,10 +72,8 @@ def solver_versions() -> dict[str, str]:
     return found
 
 
-def invocation(command: str, suite: str, jobs: int, scheduler: str | None, n_cases: int, n_skipped: int) -> dict:
+def invocation(command: str, suite: str, jobs: int | None, scheduler: str | None, n_cases: int, n_skipped: int) -> dict:
     """The metadata of one ``miocp-bench run`` (``finished_at`` is filled in by :func:`record`)."""
-    from .runner import package_version
-
     return {
         "command": command,
         "suite": suite,
@@ -102,10 +108,10 @@ def record(
 ) -> None:
     """Write ``current`` as the latest invocation of the folder, keeping earlier ones, ``problems``
     as the folder's ``problem_fingerprints`` (None: keep the file's) and ``scenarios`` (records of
-    :mod:`benchmark.scenario_record` by scenario label) over the file's."""
+    :mod:`benchmark.run.scenario_record` by scenario label) over the file's."""
     path = Path(directory) / "metadata.json"
     try:  # the store checked the file when it opened the folder (benchmark.storage.inspect_folder)
-        before = loads_json(read_text(path, "metadata", folder=directory), str(path)) if path.exists() else {}
+        before = loads_json(read_text(path, "metadata", folder=Path(directory)), str(path)) if path.exists() else {}
         earlier = before.get("invocations", [])
         kept = before.get("problem_fingerprints")
         drawn = before.get("scenarios")

@@ -124,8 +124,9 @@ def _controls_and_parameters(problem: Problem) -> list[str]:
 def _constraints(problem: Problem) -> list[str]:
     rows = []
     for c in problem.path_constraints:
+        weights = tuple(np.atleast_1d(np.asarray(c.slack_weight, float)))
         kind = (
-            f"soft path, slack weight {_value(c.slack_weight[0] if len(set(c.slack_weight)) == 1 else c.slack_weight)}"
+            f"soft path, slack weight {_value(weights[0] if len(set(weights)) == 1 else weights)}"
             if c.soft
             else "hard path"
         )

@@ -1,4 +1,4 @@
-"""The type check of pyproject.toml's [tool.mypy] files (formulations/, solvers/, reports/)."""
+"""The type check of pyproject.toml's [tool.mypy] files: formulations/, solvers/, benchmark/, reports/, miocp_bench/."""
 
 import importlib.util
 import subprocess

@@ -94,7 +94,7 @@ def changed_runs(before: pd.DataFrame, after: pd.DataFrame) -> list[ProblemChang
     new = _keyed(after).drop_duplicates(["instance", "config"]).set_index(["instance", "config"])
     out = []
     for key in sorted(set(old.index) & set(new.index)):
-        a, b = old.at[key, "_fingerprint"], new.at[key, "_fingerprint"]
+        a, b = str(old.at[key, "_fingerprint"]), str(new.at[key, "_fingerprint"])
         if a and b and a != b:
             out.append(ProblemChange(key[0], key[1], str(new.at[key, "_scenario"]), a, b))
     return out

@@ -136,9 +136,9 @@ def _with_a_control(problem: Problem) -> Problem:
         u=u,
         control_names=["rate"],
         mode_dynamics=[f + u for f in problem.mode_dynamics],
-        u_lb=-0.5,
-        u_ub=0.5,
-        u_init=0.25,
+        u_lb=np.array([-0.5]),
+        u_ub=np.array([0.5]),
+        u_init=np.array([0.25]),
     )
 
 

@@ -334,8 +334,10 @@ class ForkServer:
         server = cls(proc, ours)
         ours.settimeout(timeout_s)
         try:
-            with proc.stdin:
-                proc.stdin.write(preload.encode())
+            stdin = proc.stdin
+            assert stdin is not None  # started with stdin=PIPE
+            with stdin:
+                stdin.write(preload.encode())
             answer = ours.recv(4096)
         except TimeoutError:
             answer = f"error: not ready after {timeout_s:g} s".encode()

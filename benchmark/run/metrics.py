@@ -105,11 +105,11 @@ def violations(
     the soft and hard path-constraint values if already evaluated."""
     soft, hard = values if values is not None else _constraint_values(problem, traj)
     columns, labels = [], []
-    for kind, values in ((True, soft), (False, hard)):
+    for kind, rows_of_kind in ((True, soft), (False, hard)):
         start = 0
         for con in [c for c in problem.path_constraints if c.soft == kind]:
             rows = con.expr.numel()
-            columns.append(np.maximum(0.0, -values[:, start : start + rows]))
+            columns.append(np.maximum(0.0, -rows_of_kind[:, start : start + rows]))
             labels += _labels(con.name, rows)
             start += rows
     x = traj.x
@@ -160,8 +160,9 @@ def metrics(problem: Problem, traj: Trajectory) -> dict:
     outputs = evaluate_outputs(problem, traj) if "distance" in problem.outputs else {}
     step_ms = traj.step_ms
     finite_eta = traj.eta[np.isfinite(traj.eta)]
+    cost = trajectory_cost(problem, traj, values[0])
     row = {
-        "cost": trajectory_cost(problem, traj, values[0]),
+        "cost": cost,
         "switches": int(sum(per_agent)),
         "switches_per_agent": json.dumps(per_agent),
         "max_violation": max_violation,
@@ -181,5 +182,5 @@ def metrics(problem: Problem, traj: Trajectory) -> dict:
         relaxed = float(traj.relaxed_objective[0])
         row["relaxed_cost"] = relaxed
         if _reaches_ocp_end(traj):  # a plan applied in part has no cost to compare with the OCP's
-            row["gap"] = (row["cost"] - relaxed) / max(abs(row["cost"]), 1e-12)
+            row["gap"] = (cost - relaxed) / max(abs(cost), 1e-12)
     return row

@@ -13,7 +13,7 @@ import json
 import random
 import re
 import time
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Hashable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field, fields
 from datetime import UTC, datetime
 from typing import Any
@@ -237,7 +237,7 @@ def expand(
     return list(unique.values())
 
 
-def _row_case(row: Mapping[str, Any]) -> Case | None:
+def _row_case(row: Mapping[Hashable, Any]) -> Case | None:
     """The case a stored row is a run of, with the options of its ``options`` column (the canonical
     JSON of :func:`options_column`); None for a row that does not describe one."""
     try:

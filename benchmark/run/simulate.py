@@ -145,12 +145,12 @@ class Trajectory:
         frame["eta"] = pad(self.eta)
         frame["relaxed_objective"] = pad(self.relaxed_objective)
         for key in sorted({k for step in self.extra.get("steps", []) for k in step}):
-            values = [step.get(key) for step in self.extra["steps"]]
-            numeric = all(isinstance(v, (int, float, np.number)) or v is None for v in values)
+            column = [step.get(key) for step in self.extra["steps"]]
+            numeric = all(isinstance(v, (int, float, np.number)) or v is None for v in column)
             frame[f"solver_{key}"] = (
-                pad([np.nan if v is None else v for v in values])
+                pad([np.nan if v is None else v for v in column])
                 if numeric
-                else pad(["" if v is None else str(v) for v in values], "")
+                else pad(["" if v is None else str(v) for v in column], "")
             )
         frame["step_status"] = pad(self.step_status, "")
         frame["step_message"] = pad(self.step_message, "")
@@ -241,11 +241,11 @@ class _Recorder:
         """Keep the first ``intervals`` intervals (with their states, one more) and ``steps`` solves."""
         for rows in (self.w, self.u, self.p, self.stage_cost):
             del rows[intervals:]
-        for rows in (self.x, self.t, self.p_true):
-            del rows[intervals + 1 :]
+        for nodes in (self.x, self.t, self.p_true):
+            del nodes[intervals + 1 :]
         per_step = (self.step_ms, self.status, self.message, self.fell_back, self.extra, self.w_rel, self.eta)
-        for rows in (*per_step, self.relaxed):
-            del rows[steps:]
+        for solves in (*per_step, self.relaxed):
+            del solves[steps:]
 
     def non_finite(self, x_next: np.ndarray, k: int, t_next_s: float, steps: int) -> str:
         """If the state after interval ``k`` (at sample k + 1, ``t_next_s``) is NaN or inf: the
@@ -263,7 +263,12 @@ class _Recorder:
         )
 
     def solve(
-        self, compiled: Compiled, x: np.ndarray, t_s: float, p: np.ndarray, fallback: np.ndarray | None
+        self,
+        compiled: Compiled,
+        x: np.ndarray,
+        t_s: float,
+        p: np.ndarray,
+        fallback: tuple[np.ndarray, np.ndarray] | None,
     ) -> tuple[np.ndarray, np.ndarray]:
         """Time one solve; return the mode and control plans to apply (a fallback on failure)."""
         start = time.perf_counter()
@@ -291,6 +296,7 @@ class _Recorder:
             self.eta.append(np.nan)
             self.relaxed.append(np.nan)
             return fallback
+        assert sol is not None  # a solve without a breach returned a plan
         self.status.append(sol.status)
         self.fell_back.append(False)
         self.message.append(sol.message)

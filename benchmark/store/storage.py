@@ -22,6 +22,7 @@ import os
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import NoReturn
 
 import numpy as np
 import pandas as pd
@@ -253,7 +254,8 @@ def csv_state(directory: Path, rows: pd.DataFrame) -> str:
     if missing or [c for c in csv.columns if c not in RESULT_COLUMNS + EXTRA_COLUMNS]:
         _differs(path, f"has other columns than results.parquet ({missing[:3] or 'extra ones'})")
     stored, csv = normalise(rows), normalise(csv)
-    if len(csv) == len(stored) and _same_values(stored, csv) is None:
+    difference = _same_values(stored, csv) if len(csv) == len(stored) else None
+    if len(csv) == len(stored) and difference is None:
         return "same"
     if _published_next(stored, csv):
         return "ahead"
@@ -263,7 +265,8 @@ def csv_state(directory: Path, rows: pd.DataFrame) -> str:
         _differs(path, f"holds more than {len(stored) + 1} rows, results.parquet {len(stored)}")
     if len(csv) != len(stored):
         _differs(path, f"holds {len(csv)} rows, results.parquet {len(stored)}")
-    row, col = _same_values(stored, csv)
+    assert difference is not None  # as many rows, and not the same ones
+    row, col = difference
     _differs(
         path,
         f"row {row + 1}, column {col!r}: {csv[col].iloc[row]!r} where results.parquet has "
@@ -272,7 +275,7 @@ def csv_state(directory: Path, rows: pd.DataFrame) -> str:
     return "differs"
 
 
-def _differs(path: Path, why: str) -> str:
+def _differs(path: Path, why: str) -> NoReturn:
     raise CorruptResults(
         f"{path} {why}; it is a copy of results.parquet. Nothing was changed: restore it, "
         "or delete it and the next run into the folder writes it again"

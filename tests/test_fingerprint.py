@@ -20,10 +20,10 @@ from benchmark.analysis.problem_changes import difference, mixed_lines
 from benchmark.run.runner import Case, run_case
 from benchmark.store.metadata import problem_fingerprints
 from benchmark.store.storage import ResultsStore, load_results
-from formulations import ModeGroup, PathConstraint, Problem
+from formulations import PathConstraint, Problem
 from formulations.fingerprint import problem_fingerprint, split_fingerprint
 from formulations.mode_rules import ModeRules
-from tests_helpers import folder_without
+from tests_helpers import folder_without, switch_problem
 
 ROOT = Path(__file__).resolve().parents[1]
 BUILDS = (("nsb_static", 0), ("nsb_crossing_3", 0), ("lotka_volterra_dwell", 0), ("switched_lq", 3))
@@ -67,28 +67,20 @@ def test_another_seed_changes_the_numbers_another_grid_the_structure():
 def _problem(
     a: float = 3.5, b: float = 4.5, weight: float = 10.0, cost=lambda x: x**2, end=False, **changes
 ) -> Problem:
-    """x' = b - a x (mode on) or -a x, a soft bound of x at 2 (slack weight ``weight``), ``cost(x)``,
-    with ``end`` a terminal constraint x >= -1: small enough to vary by hand."""
-    x, w, t = ca.SX.sym("x"), ca.SX.sym("w", 2), ca.SX.sym("t")
-    fields = dict(
-        name="tiny",
-        scenario="tiny",
-        x=x,
-        w=w,
-        t=t,
-        mode_dynamics=[b - a * x, -(a * x)],
-        mode_groups=[ModeGroup("switch", ("on", "off"))],
-        state_names=["x"],
-        x0=[0.5],
-        x_lb=-5.0,
-        x_ub=5.0,
-        horizon_s=1.0,
-        n_intervals=10,
-        stage_cost=cost(x),
-        path_constraints=[PathConstraint("below_two", 2.0 - x, soft=True, slack_weight=weight)],
-        terminal_constraints=[PathConstraint("end", x + 1.0)] if end else [],
-    )
-    return Problem(**{**fields, **changes})
+    """The switch problem with x' = b - a x (mode up) or -a x (down) from x0 = 0.5, a soft bound of x
+    at 2 (slack weight ``weight``), ``cost(x)``, with ``end`` a terminal constraint x >= -1: small
+    enough to vary by hand."""
+
+    def written_with(x):
+        return dict(
+            mode_dynamics=[b - a * x, -(a * x)],
+            stage_cost=cost(x),
+            path_constraints=[PathConstraint("below_two", 2.0 - x, soft=True, slack_weight=weight)],
+            terminal_constraints=[PathConstraint("end", x + 1.0)] if end else [],
+        )
+
+    fields = dict(x0=[0.5], x_lb=-5.0, x_ub=5.0, horizon_s=1.0, n_intervals=10)
+    return switch_problem("tiny", written_with, **{**fields, **changes})
 
 
 def test_what_changes_the_numbers_and_what_the_structure():

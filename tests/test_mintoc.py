@@ -23,6 +23,7 @@ from benchmark.planning.suite import builtin_suite
 from benchmark.run.metrics import metrics
 from benchmark.run.simulate import open_loop
 from formulations.integrators import step_function
+from formulations.library.mintoc import SCENARIOS as MINTOC_SCENARIOS
 from formulations.library.mintoc.egerstedt import EGERSTEDT_REFERENCE
 from formulations.library.mintoc.f8_aircraft import F8_SWITCH_TIMES_S, F8_TIME_OPTIMAL_S
 from formulations.library.mintoc.fuller import FULLER_REFERENCE, FULLER_SOFT_REFERENCE
@@ -35,23 +36,6 @@ from solvers.cia import cia
 from solvers.transcription.nlp import RelaxedNlp
 from tests_helpers import integrate_plan
 
-MINTOC_SCENARIOS = (
-    "lotka_volterra",
-    "lotka_volterra_multimode",
-    "egerstedt",
-    "double_tank",
-    "fuller",
-    "fuller_soft",
-    "f8_aircraft",
-    "three_tank_multimode",
-    "double_tank_multimode",
-    "van_der_pol_binary",
-    "fuller_multimode",
-    "lotka_volterra_dwell",
-    "double_integrator_min_time",
-    "f8_aircraft_min_time",
-    "quadrotor",
-)
 TIGHT = {"tol": 1e-12}
 """Fuller's objective is ~1.5e-5: Ipopt's default tol 1e-8 stops 1 % above the optimum there."""
 

@@ -15,6 +15,7 @@ import formulations
 import solvers
 from benchmark.run.metrics import metrics
 from benchmark.run.simulate import closed_loop
+from formulations.library.nsb import SCENARIOS as NSB_SCENARIOS
 from formulations.library.nsb.crossing import CrossingParams, build_crossing, crossing_reference_run, generate_crossing
 from formulations.library.nsb.field import FieldWorld, reference_run
 from formulations.library.nsb.paper import Obstacle
@@ -248,15 +249,9 @@ def test_formation_task_rejects_bad_offsets():
 
 def test_scenarios_registered():
     names = formulations.scenarios()
-    for name in (
-        "nsb_formation",
-        "nsb_crossing_3",
-        "nsb_crossing_10",
-        "nsb_crossing_30",
-        "nsb_crossing_h3_3",
-        "nsb_crossing_h3_10",
-    ):
+    for name in NSB_SCENARIOS:
         assert name in names and names[name].problem == "nsb"
+    assert {name for name, scenario in names.items() if scenario.problem == "nsb"} == set(NSB_SCENARIOS)
 
 
 def test_crossing_separates_per_robot_formation_does_not():

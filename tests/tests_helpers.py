@@ -10,6 +10,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
+from benchmark.checks.conformance import switch_problem
 from formulations import ModeGroup, PathConstraint, Problem
 
 TESTS = Path(__file__).parent
@@ -52,29 +53,6 @@ def tiny_kwargs(**changes) -> dict:
     )
     kwargs.update(changes)
     return kwargs
-
-
-def switch_problem(name: str, costs, **fields) -> Problem:
-    """x' = w_up - w_down (plus a ``drift`` in ``fields``) from x0 = 0, one group (up, down), Euler
-    steps in the NLP and the plant: the one-state problem of many tests. ``costs(x)`` gives the
-    fields written with the state symbol (stage_cost, terminal_cost, path_constraints), ``fields``
-    the others (horizon_s, n_intervals, bounds) and any change to the defaults."""
-    x, w, t = ca.SX.sym("x"), ca.SX.sym("w", 2), ca.SX.sym("t")
-    base = dict(
-        name=name,
-        scenario=name,
-        x=x,
-        w=w,
-        t=t,
-        mode_dynamics=[ca.SX(1.0), ca.SX(-1.0)],
-        mode_groups=[ModeGroup("switch", ("up", "down"))],
-        state_names=["x"],
-        x0=[0.0],
-        integrator="euler",
-        plant_integrator="euler",
-        plant_substeps=1,
-    )
-    return Problem(**{**base, **costs(x), **fields})
 
 
 def toy_problem(n_intervals: int = 6, hard_lower: float | None = None, **changes) -> Problem:

@@ -28,27 +28,12 @@ from benchmark.run.simulate import open_loop, worst_status
 from benchmark.store.metadata import machine, now_iso, package_version, solver_versions
 from benchmark.store.storage import atomic_write_text
 from benchmark.tables import markdown_grid
+from formulations.library.mintoc import SCENARIOS as MINTOC_SCENARIOS
 from formulations.library.mintoc.f8_aircraft import F8_SWITCH_TIMES_S
 from formulations.problem import Problem
 from solvers.base import Compiled, Solution
 
-SCENARIOS = (
-    "lotka_volterra",
-    "lotka_volterra_multimode",
-    "egerstedt",
-    "double_tank",
-    "fuller",
-    "fuller_soft",
-    "f8_aircraft",
-    "three_tank_multimode",
-    "double_tank_multimode",
-    "van_der_pol_binary",
-    "fuller_multimode",
-    "lotka_volterra_dwell",
-    "double_integrator_min_time",
-    "f8_aircraft_min_time",
-    "quadrotor",
-)
+SCENARIOS = MINTOC_SCENARIOS
 """The mintOC scenarios, in the order of the document."""
 TIGHT_TOL = 1e-12
 """Ipopt tol for problems whose objective is ~1e-5 (Fuller): the default 1e-8 stops ~1 % above the optimum."""

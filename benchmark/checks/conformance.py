@@ -86,6 +86,7 @@ __all__ = [
     "check_reset",
     "check_solve_twice",
     "check_solver_class",
+    "switch_problem",
 ]
 
 CLOSED_LOOP_STEPS = 4
@@ -101,13 +102,15 @@ class NotApplicable(MiocpBenchError, unittest.SkipTest):
     (and unittest) report a ``check_*`` called from a test as skipped, with this reason."""
 
 
-def _linear() -> Problem:
-    """x' = w_up - w_down, maximise the integral of x with x <= 0.25 (hard): a tiny MILP whose optimum
-    keeps switching under the ceiling. Linear dynamics, cost and constraint, so MILP-only backends run."""
+def switch_problem(name: str, costs: Callable[[ca.SX], Mapping[str, Any]], **fields: Any) -> Problem:
+    """x' = w_up - w_down (plus a ``drift`` in ``fields``) from x0 = 0, one group (up, down), Euler
+    steps in the NLP and the plant: the smallest switched problem, for checks and tests. ``costs(x)``
+    gives the fields written with the state symbol (stage_cost, terminal_cost, path_constraints),
+    ``fields`` the others (horizon_s, n_intervals, bounds) and any change to the defaults."""
     x, w, t = ca.SX.sym("x"), ca.SX.sym("w", 2), ca.SX.sym("t")
-    return Problem(
-        name="linear",
-        scenario="conformance_linear",
+    base = dict(
+        name=name,
+        scenario=name,
         x=x,
         w=w,
         t=t,
@@ -115,15 +118,24 @@ def _linear() -> Problem:
         mode_groups=[ModeGroup("switch", ("up", "down"))],
         state_names=["x"],
         x0=[0.0],
+        integrator="euler",
+        plant_integrator="euler",
+        plant_substeps=1,
+    )
+    return Problem(**{**base, **costs(x), **fields})
+
+
+def _linear() -> Problem:
+    """x' = w_up - w_down, maximise the integral of x with x <= 0.25 (hard): a tiny MILP whose optimum
+    keeps switching under the ceiling. Linear dynamics, cost and constraint, so MILP-only backends run."""
+    return switch_problem(
+        "linear",
+        lambda x: {"stage_cost": -x, "path_constraints": [PathConstraint("ceiling", 0.25 - x)]},
+        scenario="conformance_linear",
         x_lb=-5.0,
         x_ub=5.0,
         horizon_s=0.6,
         n_intervals=6,
-        stage_cost=-x,
-        path_constraints=[PathConstraint("ceiling", 0.25 - x)],
-        integrator="euler",
-        plant_integrator="euler",
-        plant_substeps=1,
         t_final_s=0.6,
     )
 

@@ -25,7 +25,13 @@ from formulations.problem import Problem
 
 from ..base import Capabilities, Compiled, Solution, Solver, quiet_native_output
 from ..rounding.cia import cia
-from .relaxed import RelaxedNlpCompiled, RelaxedNlpOptions, first_interval_forbidden, ipopt_options
+from .relaxed import (
+    RelaxedNlpCompiled,
+    RelaxedNlpOptions,
+    first_interval_forbidden,
+    ipopt_options,
+    rounded_solution,
+)
 
 
 @dataclass(frozen=True)
@@ -143,29 +149,18 @@ class CiaCompiled(RelaxedNlpCompiled):
                 + (" and mode rules" if self.problem.mode_rules is not None else "")
                 + (" with the modes whose constraints fail at x0 off on interval 0" if first_forbidden.any() else ""),
             )
-        u, x, objective, end_time_s = res.u, res.x, float("nan"), res.end_time_s
+        fixed = None
         if self.problem.nu or free_end:  # re-solve the controls (and the end time) with the modes fixed
             fixed = self.nlp.solve(x0, t0_s, p, guess=res.primal, w_lb=w, w_ub=w)
-            u, x, objective, end_time_s = fixed.u, fixed.x, fixed.objective, fixed.end_time_s
             if free_end and fixed.status != "ok":
-                return Solution(fixed.status, w, u, w_rel=res.w, message=f"modes fixed: Ipopt: {fixed.return_status}")
+                return Solution(
+                    fixed.status, w, fixed.u, w_rel=res.w, message=f"modes fixed: Ipopt: {fixed.return_status}"
+                )
         self._previous = self.problem.w_to_modes(w[0])
         status = res.status if res.status != "ok" else ("limit" if cia_status == "limit" else "ok")
         message = "" if status == "ok" else f"Ipopt: {res.return_status}; CIA: {cia_status}"
-        return Solution(
-            status,
-            w,
-            u,
-            w_rel=res.w,
-            x=x,
-            objective=objective,
-            relaxed_objective=res.objective,
-            eta=eta,
-            iterations=res.iterations,
-            message=message,
-            end_time_s=end_time_s,
-            extra={"anytime": json.dumps(max(self._anytime, key=lambda t: t[0])[1])} if self._anytime else {},
-        )
+        anytime = {"anytime": json.dumps(max(self._anytime, key=lambda t: t[0])[1])} if self._anytime else {}
+        return rounded_solution(status, w, eta, res, fixed, iterations=res.iterations, message=message, extra=anytime)
 
 
 class CiaSolver(Solver):

@@ -10,19 +10,26 @@ the Pyomo backends warm-start by one path, :meth:`~solvers.transcription.nlp.Rel
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import ClassVar
+from typing import Any, ClassVar
 
 import numpy as np
 
 from formulations.problem import Problem
 
-from ..base import Compiled
+from ..base import Compiled, Solution
 from ..mpc.settings import WARM_STARTS
 from ..options import DiscretisationOptions, IpoptOptions, TimeLimitOptions
 from ..rounding.sum_up import sur_groups
 from ..transcription.nlp import NlpResult, RelaxedNlp
 
-__all__ = ["RelaxedNlpCompiled", "RelaxedNlpOptions", "first_interval_forbidden", "ipopt_options", "round_plan"]
+__all__ = [
+    "RelaxedNlpCompiled",
+    "RelaxedNlpOptions",
+    "first_interval_forbidden",
+    "ipopt_options",
+    "round_plan",
+    "rounded_solution",
+]
 
 
 @dataclass(frozen=True)
@@ -47,6 +54,27 @@ class RelaxedNlpOptions(DiscretisationOptions, IpoptOptions, TimeLimitOptions):
         if self.warm_start not in allowed:
             raise ValueError(f"warm_start must be one of {', '.join(allowed)}, got {self.warm_start!r}")
         super().__post_init__()
+
+
+def rounded_solution(
+    status: str, w: np.ndarray, eta: float, relaxed: NlpResult, fixed: NlpResult | None = None, **fields: Any
+) -> Solution:
+    """The Solution of a rounded plan ``w``: the relaxed solve's modes and objective beside it, and the
+    controls, states, objective and end time of the re-solve with the modes fixed (``fixed``), or else
+    the relaxed solve's controls, states and end time (no objective: a rounded plan's cost is the plant's)."""
+    source = relaxed if fixed is None else fixed
+    return Solution(
+        status,
+        w,
+        source.u,
+        w_rel=relaxed.w,
+        x=source.x,
+        objective=float("nan") if fixed is None else fixed.objective,
+        relaxed_objective=relaxed.objective,
+        eta=eta,
+        end_time_s=source.end_time_s,
+        **fields,
+    )
 
 
 def round_plan(problem: Problem, w_rel: np.ndarray) -> tuple[np.ndarray, float]:

@@ -44,7 +44,7 @@ from ..base import Capabilities, Compiled, Solution, Solver, SolverError, availa
 from ..mpc.fast_mpc import MpcNlp, part_settings
 from ..mpc.settings import PRESETS, NlpSettings
 from ..transcription.nlp import RelaxedNlp
-from .relaxed import round_plan
+from .relaxed import round_plan, rounded_solution
 
 QP_SOLVERS = ("osqp", "qpoases", "qrqp", "proxqp")
 
@@ -183,29 +183,15 @@ class SurCompiled(Compiled):
         if np.isfinite(res.end_time_s):  # SUR's choices do not depend on a common interval length; its eta does
             eta *= res.end_time_s / self.problem.horizon_s
         status, message = res.status, "" if res.status == "ok" else f"{solver}: {res.return_status}"
-        u, x, objective, end_time_s = res.u, res.x, float("nan"), res.end_time_s
-        iterations = res.iterations
+        iterations, used = res.iterations, None
         if self.problem.nu:  # the controls re-solved with the rounded modes fixed (as cia does)
             fixed = self.mpc.solve_fixed(x0, t0_s, p, w, res)
             iterations = extra["nlp_iterations"] = res.iterations + fixed.iterations
             if np.isfinite(fixed.u).all():
-                u, x, objective, end_time_s = fixed.u, fixed.x, fixed.objective, fixed.end_time_s
+                used = fixed
             if fixed.status != "ok" and status == "ok":
                 status, message = fixed.status, f"modes fixed: {solver}: {fixed.return_status}"
-        return Solution(
-            status,
-            w,
-            u,
-            w_rel=res.w,
-            x=x,
-            objective=objective,
-            relaxed_objective=res.objective,
-            eta=eta,
-            iterations=iterations,
-            message=message,
-            extra=extra,
-            end_time_s=end_time_s,
-        )
+        return rounded_solution(status, w, eta, res, used, iterations=iterations, message=message, extra=extra)
 
 
 class SurSolver(Solver):

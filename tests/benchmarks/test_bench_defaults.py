@@ -27,6 +27,8 @@ import pytest
 
 import formulations
 from benchmark.run.simulate import closed_loop, open_loop
+from formulations.library.mintoc import SCENARIOS as MINTOC_SCENARIOS
+from formulations.library.nsb import SCENARIOS as NSB_SCENARIOS
 from tests_helpers import DEFAULTS_TIMES, bench_info
 from tools.defaults_study import CONFIGS, compile_config, interleaved
 
@@ -34,25 +36,8 @@ SEPARABLE = ("nsb_static", "nsb_dynamic", "nsb_crossing_3", "nsb_crossing_10", "
 """Scenarios of several agents that separate: they also get ``sur[decompose=false]`` (elsewhere
 the NLP is one anyway; the test checks that these do separate)."""
 
-SCENARIOS = [
-    "nsb_static",
-    "nsb_dynamic",
-    "nsb_encounter",
-    "nsb_formation",
-    "nsb_crossing_3",
-    "nsb_crossing_10",
-    "nsb_crossing_30",
-    "nsb_crossing_h3_3",
-    "nsb_crossing_h3_10",
-    "lotka_volterra",
-    "lotka_volterra_multimode",
-    "egerstedt",
-    "double_tank",
-    "fuller",
-    "fuller_soft",
-    "f8_aircraft",
-    "switched_double_integrator",
-]
+SCENARIOS = [*NSB_SCENARIOS, *MINTOC_SCENARIOS[:7], "switched_double_integrator"]
+"""Every NSB scenario, the original mintOC set and the example plugin's switched double integrator."""
 
 SMALL = {
     "lotka_volterra": {"n_intervals": 12, "substeps": 10, "plant_substeps": 10, "horizon_s": 1.2},

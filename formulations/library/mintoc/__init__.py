@@ -9,3 +9,23 @@ All use outer convexification (drift f0 plus one vector field per mode, modes in
 so every backend compiles them unchanged. ``max_switches`` is the switch limit of the ``cia``
 solver (None: unconstrained CIA, as mintOC's CIA values).
 """
+
+SCENARIOS = (
+    "lotka_volterra",
+    "lotka_volterra_multimode",
+    "egerstedt",
+    "double_tank",
+    "fuller",
+    "fuller_soft",
+    "f8_aircraft",
+    "three_tank_multimode",
+    "double_tank_multimode",
+    "van_der_pol_binary",
+    "fuller_multimode",
+    "lotka_volterra_dwell",
+    "double_integrator_min_time",
+    "f8_aircraft_min_time",
+    "quadrotor",
+)
+"""The mintOC scenarios of the library, in the order ``docs/mintoc.md`` shows them (the first seven
+are the original set, the others came later)."""

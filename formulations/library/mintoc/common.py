@@ -2,12 +2,16 @@
 
 from __future__ import annotations
 
-from typing import Any
+from collections.abc import Callable
+from typing import Any, TypeVar
 
 import casadi as ca
 
 from ...problem import Problem
-from ...settings import ScenarioSettings
+from ...registry import builder
+from ...settings import Discretisation, PlantSimulation, ScenarioSettings
+
+Builder = TypeVar("Builder", bound=Callable[..., Problem])
 
 
 def symbols(n_states: int, n_modes: int) -> tuple[ca.SX, ca.SX, ca.SX]:
@@ -15,11 +19,28 @@ def symbols(n_states: int, n_modes: int) -> tuple[ca.SX, ca.SX, ca.SX]:
     return ca.SX.sym("x", n_states), ca.SX.sym("w", n_modes), ca.SX.sym("t")
 
 
+def rk4_builder(scenario: str, summary: str, substeps: int, plant_substeps: int) -> Callable[[Builder], Builder]:
+    """:func:`~formulations.registry.builder` of a mintOC scenario integrated with RK4: ``substeps``
+    steps per control interval in the NLP and ``plant_substeps`` in the plant (the defaults of the
+    options of those names)."""
+    return builder(
+        scenario, summary, discretisation=Discretisation("rk4", substeps), plant=PlantSimulation("rk4", plant_substeps)
+    )
+
+
 def mintoc_problem(
-    scenario: str, x: ca.SX, w: ca.SX, t: ca.SX, *, horizon_s: float, reference: dict, name: str = "", **fields: Any
+    scenario: str,
+    xwt: tuple[ca.SX, ca.SX, ca.SX],
+    *,
+    horizon_s: float,
+    reference: dict,
+    name: str = "",
+    **fields: Any,
 ) -> Problem:
-    """A mintOC problem: named after its scenario (or ``name``, a family's), run open loop over its
-    horizon (the run length is the horizon), its reference values in ``metadata["reference"]``."""
+    """A mintOC problem in the symbols ``xwt`` (from :func:`symbols`): named after its scenario (or
+    ``name``, a family's), run open loop over its horizon (the run length is the horizon), its
+    reference values in ``metadata["reference"]``."""
+    x, w, t = xwt
     return Problem(
         name=name or scenario,
         scenario=scenario,

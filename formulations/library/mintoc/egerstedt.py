@@ -6,9 +6,7 @@ from __future__ import annotations
 import casadi as ca
 
 from ...problem import ModeGroup, PathConstraint, Problem
-from ...registry import builder
-from ...settings import Discretisation, PlantSimulation
-from .common import mintoc_problem, symbols
+from .common import mintoc_problem, rk4_builder, symbols
 
 EGERSTEDT_X1_MIN = 0.4
 EGERSTEDT_REFERENCE = {"relaxed": 0.9959}
@@ -17,12 +15,7 @@ the copy we read). It matches the constraint on the first state x1 >= 0.4 (we ge
 with x2 >= 0.4 instead the relaxed value would be 0.9894."""
 
 
-@builder(
-    "egerstedt",
-    "mintOC Egerstedt: 3 linear modes, hard x1 >= 0.4, RK4 N = 40",
-    discretisation=Discretisation("rk4", 4),
-    plant=PlantSimulation("rk4", 10),
-)
+@rk4_builder("egerstedt", "mintOC Egerstedt: 3 linear modes, hard x1 >= 0.4, RK4 N = 40", 4, 10)
 def egerstedt(
     n_intervals: int = 40,
     max_switches: int | None = None,
@@ -50,9 +43,7 @@ def egerstedt(
     ]
     return mintoc_problem(
         "egerstedt",
-        x,
-        w,
-        t,
+        (x, w, t),
         mode_dynamics=fields,
         mode_groups=[
             ModeGroup(

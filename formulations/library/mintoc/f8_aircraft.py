@@ -6,9 +6,7 @@ from __future__ import annotations
 import casadi as ca
 
 from ...problem import ModeGroup, Problem
-from ...registry import builder
-from ...settings import Discretisation, PlantSimulation
-from .common import mintoc_problem, symbols
+from .common import mintoc_problem, rk4_builder, symbols
 
 F8_XI_RAD = 0.05236
 """Tail deflection angle of both modes, rad (3 degrees)."""
@@ -52,11 +50,8 @@ def f8_rhs(x: ca.SX, v: ca.SX | float) -> ca.SX:
     )
 
 
-@builder(
-    "f8_aircraft",
-    "mintOC F-8 aircraft, v in {-xi, xi}, fixed T = 3.78086 s, min ||x(T)||^2, RK4 N = 100",
-    discretisation=Discretisation("rk4", 2),
-    plant=PlantSimulation("rk4", 10),
+@rk4_builder(
+    "f8_aircraft", "mintOC F-8 aircraft, v in {-xi, xi}, fixed T = 3.78086 s, min ||x(T)||^2, RK4 N = 100", 2, 10
 )
 def f8_aircraft(
     n_intervals: int = 100,
@@ -103,9 +98,7 @@ def f8_aircraft(
     fields = [f8_rhs(x, -xi_rad) - drift, f8_rhs(x, xi_rad) - drift]
     return mintoc_problem(
         "f8_aircraft",
-        x,
-        w,
-        t,
+        (x, w, t),
         drift=drift,
         mode_dynamics=fields,
         mode_groups=[

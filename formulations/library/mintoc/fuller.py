@@ -12,9 +12,8 @@ import casadi as ca
 
 from ...problem import ModeGroup, PathConstraint, Problem
 from ...registry import builder
-from ...settings import Discretisation, PlantSimulation
 from ..common import options_of
-from .common import mintoc_problem, symbols
+from .common import mintoc_problem, rk4_builder, symbols
 
 FULLER_X_START = (0.01, 0.0)
 FULLER_X_TARGET = (0.01, 0.0)
@@ -25,12 +24,7 @@ FULLER_SOFT_REFERENCE = {"relaxed": 1.45412214e-05, "cia": 2.40273813e-05}
 CIA values with n_t = 6000, n_u = 150 (Radau collocation in ampl_mintoc)."""
 
 
-@builder(
-    "fuller",
-    "mintOC Fuller's problem, hard x(1) = (0.01, 0): chattering, RK4 N = 100",
-    discretisation=Discretisation("rk4", 1),
-    plant=PlantSimulation("rk4", 4),
-)
+@rk4_builder("fuller", "mintOC Fuller's problem, hard x(1) = (0.01, 0): chattering, RK4 N = 100", 1, 4)
 def fuller(
     n_intervals: int = 100,
     max_switches: int | None = None,
@@ -65,9 +59,7 @@ def fuller(
     scenario = "fuller_soft" if soft else "fuller"
     return mintoc_problem(
         scenario,
-        x,
-        w,
-        t,
+        (x, w, t),
         name="fuller",
         drift=ca.vertcat(x[1], 0),
         mode_dynamics=[ca.vertcat(0, 1), ca.vertcat(0, -1)],
@@ -99,11 +91,8 @@ FULLER_MULTIMODE_REFERENCE = {"relaxed": 1.08947605e-05, "cia": 4.22127329e-04}
 """mintOC "Fuller's initial value multimode problem": relaxed and CIA values with n_t = 6000, n_u = 60."""
 
 
-@builder(
-    "fuller_multimode",
-    "mintOC Fuller's initial value multimode problem: 4 acceleration modes, RK4 N = 60",
-    discretisation=Discretisation("rk4", 1),
-    plant=PlantSimulation("rk4", 4),
+@rk4_builder(
+    "fuller_multimode", "mintOC Fuller's initial value multimode problem: 4 acceleration modes, RK4 N = 60", 1, 4
 )
 def fuller_multimode(
     n_intervals: int = 60,
@@ -126,9 +115,7 @@ def fuller_multimode(
     names = ("a_minus_1", "a_plus_half", "a_minus_2", "a_plus_1")
     return mintoc_problem(
         "fuller_multimode",
-        x,
-        w,
-        t,
+        (x, w, t),
         drift=ca.vertcat(x[1], 0),
         mode_dynamics=[ca.vertcat(0, a) for a in accelerations],
         mode_groups=[ModeGroup("acceleration", names, tuple(f"x1' = {a:+g}" for a in accelerations))],

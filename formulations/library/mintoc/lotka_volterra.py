@@ -28,7 +28,7 @@ from ...problem import ModeGroup, Problem
 from ...registry import builder
 from ...settings import Discretisation, PlantSimulation
 from ..common import options_of
-from .common import mintoc_problem, symbols
+from .common import mintoc_problem, rk4_builder, symbols
 
 EULER_SUBSTEPS = 120
 """Explicit Euler steps per control interval: 12000 steps on [0, 12] for N = 100 (our reading of
@@ -61,9 +61,7 @@ def lotka_volterra(
     fishing = ca.vertcat(-c0 * x[0], -c1 * x[1])
     return mintoc_problem(
         "lotka_volterra",
-        x,
-        w,
-        t,
+        (x, w, t),
         drift=drift,
         mode_dynamics=[ca.SX.zeros(2), fishing],
         mode_groups=[ModeGroup("fishing", ("no_fishing", "fishing"))],
@@ -86,12 +84,7 @@ LOTKA_VOLTERRA_MULTIMODE_REFERENCE = {"relaxed": 1.82875272, "cia": 1.82878681}
 """mintOC, n_t = 12000 time steps on n_u = 400 control intervals (our N = 400, RK4)."""
 
 
-@builder(
-    "lotka_volterra_multimode",
-    "mintOC Lotka-Volterra with three fishing options (SOS1), RK4 N = 400",
-    discretisation=Discretisation("rk4", 1),
-    plant=PlantSimulation("rk4", 4),
-)
+@rk4_builder("lotka_volterra_multimode", "mintOC Lotka-Volterra with three fishing options (SOS1), RK4 N = 400", 1, 4)
 def lotka_volterra_multimode(
     n_intervals: int = 400,
     horizon_s: float = 12.0,
@@ -109,18 +102,17 @@ def lotka_volterra_multimode(
     CIA 1.82878681. Unlike :func:`lotka_volterra`, these are values of an accurately integrated
     model: RK4 on N = 400 gives a relaxed 1.828730 (2e-5 below), explicit Euler with 30 steps per
     interval (12000 in all) 1.831345. So NLP and plant use RK4; ``max_switches`` is the ``cia``
-    limit (None: unconstrained CIA, as for the published value).
+    limit (None: unconstrained CIA, as for the published value). The drift, start, bounds and cost are
+    :func:`lotka_volterra`'s.
     """
-    x, w, t = symbols(2, 3)
-    drift = ca.vertcat(x[0] - x[0] * x[1], -x[1] + x[0] * x[1])
-    fields = [ca.vertcat(-c0 * x[0], -c1 * x[1]) for c0, c1 in LOTKA_VOLTERRA_MULTIMODE_OPTIONS]
-    return mintoc_problem(
-        "lotka_volterra_multimode",
-        x,
-        w,
-        t,
-        drift=drift,
-        mode_dynamics=fields,
+    base = lotka_volterra(n_intervals=n_intervals, horizon_s=horizon_s, max_switches=max_switches)
+    x = base.x
+    return base.with_changes(
+        name="lotka_volterra_multimode",
+        scenario="lotka_volterra_multimode",
+        w=ca.SX.sym("w", len(LOTKA_VOLTERRA_MULTIMODE_OPTIONS)),
+        mode_dynamics=[ca.vertcat(-c0 * x[0], -c1 * x[1]) for c0, c1 in LOTKA_VOLTERRA_MULTIMODE_OPTIONS],
+        mode_costs=None,  # one per mode, zero
         mode_groups=[
             ModeGroup(
                 "fishing",
@@ -128,15 +120,8 @@ def lotka_volterra_multimode(
                 tuple(f"c0 = {c0}, c1 = {c1}" for c0, c1 in LOTKA_VOLTERRA_MULTIMODE_OPTIONS),
             )
         ],
-        state_names=["prey", "predator"],
-        x0=[0.5, 0.7],
-        x_lb=0.0,
-        horizon_s=horizon_s,
-        n_intervals=n_intervals,
-        stage_cost=(x[0] - 1) ** 2 + (x[1] - 1) ** 2,
-        max_switches=max_switches,
         description="Lotka-Volterra fishing with three fishing options (mintOC)",
-        reference=LOTKA_VOLTERRA_MULTIMODE_REFERENCE,
+        metadata={"reference": LOTKA_VOLTERRA_MULTIMODE_REFERENCE},
     )
 
 

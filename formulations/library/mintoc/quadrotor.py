@@ -7,9 +7,7 @@ import casadi as ca
 import numpy as np
 
 from ...problem import ModeGroup, Problem
-from ...registry import builder
-from ...settings import Discretisation, PlantSimulation
-from .common import mintoc_problem, symbols
+from .common import mintoc_problem, rk4_builder, symbols
 
 QUADROTOR_G_MPS2, QUADROTOR_MASS_KG, QUADROTOR_ARM_M, QUADROTOR_INERTIA_KGM2 = 9.8, 1.3, 0.305, 0.0605
 """(g, M, L, I) of mintOC's "Quadrotor helicopter control problem"."""
@@ -19,11 +17,8 @@ QUADROTOR_TARGET = (6.0, 1.0)
 """Horizontal and vertical position the terminal cost pulls towards (m)."""
 
 
-@builder(
-    "quadrotor",
-    "mintOC quadrotor in 2-D: thrust or roll torque (SOS1 of 3) times a continuous u, RK4 N = 60",
-    discretisation=Discretisation("rk4", 2),
-    plant=PlantSimulation("rk4", 10),
+@rk4_builder(
+    "quadrotor", "mintOC quadrotor in 2-D: thrust or roll torque (SOS1 of 3) times a continuous u, RK4 N = 60", 2, 10
 )
 def quadrotor(
     n_intervals: int = 60,
@@ -55,9 +50,7 @@ def quadrotor(
     target_x1, target_x3 = QUADROTOR_TARGET
     return mintoc_problem(
         "quadrotor",
-        x,
-        w,
-        t,
+        (x, w, t),
         u=u,
         drift=drift,
         mode_dynamics=[thrust, -torque, torque],

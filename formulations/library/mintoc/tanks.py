@@ -18,9 +18,7 @@ from __future__ import annotations
 import casadi as ca
 
 from ...problem import ModeGroup, Problem
-from ...registry import builder
-from ...settings import Discretisation, PlantSimulation
-from .common import mintoc_problem, symbols
+from .common import mintoc_problem, rk4_builder, symbols
 
 TANK_MIN_LEVEL = 1e-2
 """Lower bound of every tank level (keeps sqrt differentiable in the NLP); it never binds, see the builders."""
@@ -35,12 +33,7 @@ DOUBLE_TANK_REFERENCE = {"minlp_gekko_apopt": 4.767757}
 solution on another discretisation, so only an upper bound of sorts for ours); no relaxed value published."""
 
 
-@builder(
-    "double_tank",
-    "mintOC double tank: inflow 1 or 2, track level 3, RK4 N = 100",
-    discretisation=Discretisation("rk4", 2),
-    plant=PlantSimulation("rk4", 10),
-)
+@rk4_builder("double_tank", "mintOC double tank: inflow 1 or 2, track level 3, RK4 N = 100", 2, 10)
 def double_tank(
     n_intervals: int = 100,
     max_switches: int | None = None,
@@ -65,9 +58,7 @@ def double_tank(
     drift = ca.vertcat(1 - ca.sqrt(x[0]), ca.sqrt(x[0]) - ca.sqrt(x[1]))
     return mintoc_problem(
         "double_tank",
-        x,
-        w,
-        t,
+        (x, w, t),
         drift=drift,
         mode_dynamics=[ca.SX.zeros(2), ca.vertcat(1, 0)],
         mode_groups=[ModeGroup("inflow", ("low", "high"), ("inflow 1", "inflow 2"))],
@@ -93,12 +84,7 @@ THREE_TANK_REFERENCE = {"relaxed": 8.775979, "cia": 8.789487}
 RK4 step per control interval (its CasADi code), CIA by pycombina."""
 
 
-@builder(
-    "three_tank_multimode",
-    "mintOC three tanks in series, 2 pumps or a bypass (SOS1 of 3), RK4 N = 100",
-    discretisation=Discretisation("rk4", 1),
-    plant=PlantSimulation("rk4", 4),
-)
+@rk4_builder("three_tank_multimode", "mintOC three tanks in series, 2 pumps or a bypass (SOS1 of 3), RK4 N = 100", 1, 4)
 def three_tank_multimode(
     n_intervals: int = 100,
     max_switches: int | None = None,
@@ -140,9 +126,7 @@ def three_tank_multimode(
     fields = [ca.SX([c1, 0, 0]), ca.SX([c2, 0, 0]), ca.vertcat(-bypass, 0, bypass)]
     return mintoc_problem(
         "three_tank_multimode",
-        x,
-        w,
-        t,
+        (x, w, t),
         drift=drift,
         mode_dynamics=fields,
         mode_groups=[
@@ -173,12 +157,7 @@ They are NOT values of the page's equations (see :func:`double_tank_multimode`):
 not to compare against."""
 
 
-@builder(
-    "double_tank_multimode",
-    "mintOC double tank with inflow 1, 0.5 or 2 (SOS1 of 3), RK4 N = 100",
-    discretisation=Discretisation("rk4", 1),
-    plant=PlantSimulation("rk4", 4),
-)
+@rk4_builder("double_tank_multimode", "mintOC double tank with inflow 1, 0.5 or 2 (SOS1 of 3), RK4 N = 100", 1, 4)
 def double_tank_multimode(
     n_intervals: int = 100,
     max_switches: int | None = None,
@@ -192,7 +171,8 @@ def double_tank_multimode(
         w1 + w2 + w3 = 1,  w_i in {0, 1},   c = (1, 0.5, 2),   x(0) = (2, 2),   T = 10,
         minimise  int_0^10 k1 (x2 - k2)^2 dt,  k1 = 2, k2 = 3.
 
-    Modes ``inflow_1``, ``inflow_0_5``, ``inflow_2``; the outflows are drift.
+    Modes ``inflow_1``, ``inflow_0_5``, ``inflow_2``; the outflows are drift. The tanks, the start and
+    the cost are :func:`double_tank`'s.
 
     The published values do not belong to these equations. The page gives relaxed 2.59106823 and CIA
     2.59121008 (n_t = 12000, n_u = 100). The relaxed problem allows any inflow in [0.5, 2], a superset
@@ -208,15 +188,15 @@ def double_tank_multimode(
     TANK_MIN_LEVEL never binds: every inflow is >= 0.5, so x1' > 0 whenever x1 < 0.25, and x2' > 0
     whenever x2 < x1.
     """
-    x, w, t = symbols(2, 3)
-    drift = ca.vertcat(-ca.sqrt(x[0]), ca.sqrt(x[0]) - ca.sqrt(x[1]))
-    return mintoc_problem(
-        "double_tank_multimode",
-        x,
-        w,
-        t,
-        drift=drift,
+    base = double_tank(n_intervals=n_intervals, max_switches=max_switches, horizon_s=horizon_s, k1=k1, k2=k2)
+    x = base.x
+    return base.with_changes(
+        name="double_tank_multimode",
+        scenario="double_tank_multimode",
+        w=ca.SX.sym("w", len(DOUBLE_TANK_MULTIMODE_C)),
+        drift=ca.vertcat(-ca.sqrt(x[0]), ca.sqrt(x[0]) - ca.sqrt(x[1])),
         mode_dynamics=[ca.vertcat(c, 0) for c in DOUBLE_TANK_MULTIMODE_C],
+        mode_costs=None,  # one per mode, zero
         mode_groups=[
             ModeGroup(
                 "inflow",
@@ -224,13 +204,7 @@ def double_tank_multimode(
                 tuple(f"inflow {c}" for c in DOUBLE_TANK_MULTIMODE_C),
             )
         ],
-        state_names=["upper_level", "lower_level"],
-        x0=[2.0, 2.0],
         x_lb=TANK_MIN_LEVEL,
-        horizon_s=horizon_s,
-        n_intervals=n_intervals,
-        stage_cost=k1 * (x[1] - k2) ** 2,
-        max_switches=max_switches,
         description="double tank (mintOC) with three inflow rates",
-        reference=DOUBLE_TANK_MULTIMODE_REFERENCE,
+        metadata={"reference": DOUBLE_TANK_MULTIMODE_REFERENCE},
     )

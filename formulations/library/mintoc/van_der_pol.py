@@ -9,9 +9,7 @@ from __future__ import annotations
 import casadi as ca
 
 from ...problem import ModeGroup, Problem
-from ...registry import builder
-from ...settings import Discretisation, PlantSimulation
-from .common import mintoc_problem, symbols
+from .common import mintoc_problem, rk4_builder, symbols
 
 VAN_DER_POL_C = (-1.0, 0.75, -2.0)
 """Damping coefficients c_i of the three modes (mintOC "Van der Pol Oscillator (binary variant)")."""
@@ -19,11 +17,8 @@ VAN_DER_POL_REFERENCE = {"relaxed": 1.30167235, "cia": 1.30273681}
 """mintOC "Van der Pol Oscillator (binary variant)": relaxed and CIA values with n_t = 6000, n_u = 60."""
 
 
-@builder(
-    "van_der_pol_binary",
-    "mintOC Van der Pol oscillator, damping -1, 0.75 or -2 (SOS1 of 3), RK4 N = 60",
-    discretisation=Discretisation("rk4", 4),
-    plant=PlantSimulation("rk4", 10),
+@rk4_builder(
+    "van_der_pol_binary", "mintOC Van der Pol oscillator, damping -1, 0.75 or -2 (SOS1 of 3), RK4 N = 60", 4, 10
 )
 def van_der_pol_binary(
     n_intervals: int = 60,
@@ -54,9 +49,7 @@ def van_der_pol_binary(
     damping = (1 - x[0] ** 2) * x[1]
     return mintoc_problem(
         "van_der_pol_binary",
-        x,
-        w,
-        t,
+        (x, w, t),
         drift=ca.vertcat(x[1], -x[0]),
         mode_dynamics=[ca.vertcat(0, c * damping) for c in VAN_DER_POL_C],
         mode_groups=[

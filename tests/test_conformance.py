@@ -29,7 +29,7 @@ from benchmark.run.executor import InProcessExecutor, run_cases
 from benchmark.run.runner import Case, run_case
 from solvers import registry
 from solvers.base import Capabilities, Compiled, Solution, Solver
-from tests_helpers import TESTS, run_cli
+from tests_helpers import TESTS, open_loop_json, run_cli
 
 KNOWN_FAILURES: dict[tuple[str, str], str] = {}
 """Built-ins that fail a check today, as strict xfails (an XPASS fails: remove the entry once fixed)."""
@@ -277,12 +277,7 @@ def test_run_with_a_broken_plugin_gives_its_error_row_and_runs_the_rest(broken_p
         name,
         "--solver",
         "fixed[mode=A]",
-        "--mode",
-        "open_loop",
-        "--out",
-        str(out),
-        "--json",
-        "--no-report",
+        *open_loop_json(out),
     )
     assert proc.returncode == 1, proc.stderr  # one run failed, the other ran
     assert "Traceback" not in proc.stderr

@@ -18,7 +18,7 @@ from benchmark.run.executor import InProcessExecutor, run_cases
 from benchmark.run.runner import Case, run_case
 from formulations import registry
 from formulations.problem import ProblemError
-from tests_helpers import assert_usage_error, run_cli
+from tests_helpers import assert_usage_error, open_loop_json, run_cli
 
 SMALL = "plugins_for_tests:small_problem"
 BROKEN_PROBLEMS = {
@@ -159,12 +159,7 @@ def test_list_warns_about_broken_problem_plugins_and_run_gives_their_error_rows(
         SMALL,
         "--solver",
         "fixed[mode=up]",
-        "--mode",
-        "open_loop",
-        "--out",
-        str(out),
-        "--json",
-        "--no-report",
+        *open_loop_json(out),
     )
     assert proc.returncode == 1 and "Traceback" not in proc.stderr  # the runs failed, the suite did not
     rows = {r["scenario"]: r for r in rows_of(proc)}

@@ -224,3 +224,8 @@ def integrate_plan(rhs, x0, plan, dt_s: float) -> tuple[float, np.ndarray]:
         ).y[:, -1]
         nodes.append(z[:-1].copy())
     return float(z[-1]), np.array(nodes)
+
+
+def open_loop_json(out) -> list[str]:
+    """The ``run`` arguments of an open-loop run into ``out`` that prints its rows as JSON lines, without a report."""
+    return ["--mode", "open_loop", "--out", str(out), "--json", "--no-report"]

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import Any, TypeVar
+from typing import Any
 
 import casadi as ca
 
@@ -11,15 +11,15 @@ from ...problem import Problem
 from ...registry import builder
 from ...settings import Discretisation, PlantSimulation, ScenarioSettings
 
-Builder = TypeVar("Builder", bound=Callable[..., Problem])
-
 
 def symbols(n_states: int, n_modes: int) -> tuple[ca.SX, ca.SX, ca.SX]:
     """The state x, the mode indicators w and the time t of a problem."""
     return ca.SX.sym("x", n_states), ca.SX.sym("w", n_modes), ca.SX.sym("t")
 
 
-def rk4_builder(scenario: str, summary: str, substeps: int, plant_substeps: int) -> Callable[[Builder], Builder]:
+def rk4_builder(
+    scenario: str, summary: str, substeps: int, plant_substeps: int
+) -> Callable[[Callable[..., Problem]], Callable[..., Problem]]:
     """:func:`~formulations.registry.builder` of a mintOC scenario integrated with RK4: ``substeps``
     steps per control interval in the NLP and ``plant_substeps`` in the plant (the defaults of the
     options of those names)."""

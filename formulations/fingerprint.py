@@ -18,7 +18,9 @@
 Two builds of one scenario with the same options have one fingerprint; another seed of a seeded
 scenario changes its numbers part; another N its structure part. What it does not see: the
 scenario's name, description and ``metadata`` (references and labels for the report), and the
-Python code of an environment or rule beyond what their attributes hold.
+Python code of an environment or rule beyond what their attributes hold. A kind is a class's or
+function's module and name, or the stable name it declares (:func:`fingerprinted_as`), so that a
+class whose code moves keeps the fingerprints of the problems that hold it.
 """
 
 from __future__ import annotations
@@ -28,8 +30,8 @@ import functools
 import hashlib
 import inspect
 import weakref
-from collections.abc import Mapping
-from typing import Any
+from collections.abc import Callable, Mapping
+from typing import Any, TypeVar
 
 import casadi as ca
 import numpy as np
@@ -37,7 +39,7 @@ import numpy as np
 from .problem import Problem
 from .shapes import NumberUse, expressions, instructions
 
-__all__ = ["HEX_DIGITS", "problem_fingerprint", "split_fingerprint"]
+__all__ = ["HEX_DIGITS", "fingerprinted_as", "problem_fingerprint", "split_fingerprint"]
 
 HEX_DIGITS = 12
 """Hexadecimal digits of each part of a fingerprint."""
@@ -173,8 +175,31 @@ def _definition(problem: Problem, structure: list, numbers: _Numbers) -> None:
     _walk(problem.mode_rules, structure, numbers, set(), 0)
 
 
+_STABLE_NAME = "fingerprint_name"
+
+_Named = TypeVar("_Named", bound=Callable[..., Any])
+
+
+def fingerprinted_as(name: str) -> Callable[[_Named], _Named]:
+    """Decorator: the class or function is fingerprinted under ``name`` instead of its module and
+    qualified name, so that moving its code to another module leaves the fingerprints of the
+    problems that hold it (an environment, a rule) as they were. Subclasses do not inherit it."""
+
+    def mark(obj: _Named) -> _Named:
+        setattr(obj, _STABLE_NAME, name)
+        return obj
+
+    return mark
+
+
+def _name(obj: Any) -> str:
+    """The name a class or function is fingerprinted under (see :func:`fingerprinted_as`)."""
+    stable = vars(obj).get(_STABLE_NAME)
+    return stable if isinstance(stable, str) else f"{obj.__module__}.{obj.__qualname__}"
+
+
 def _kind(value: Any) -> str:
-    return f"{type(value).__module__}.{type(value).__qualname__}"
+    return _name(type(value))
 
 
 def _walk(value: Any, structure: list, numbers: _Numbers, seen: set[int], depth: int) -> None:
@@ -234,7 +259,7 @@ def _parts(value: Any) -> list[Any]:
         return [value.__func__, value.__self__]
     if inspect.isfunction(value):
         cells = [_cell(c) for c in value.__closure__ or ()]
-        return [f"{value.__module__}.{value.__qualname__}", value.__defaults__, value.__kwdefaults__, cells]
+        return [_name(value), value.__defaults__, value.__kwdefaults__, cells]
     attributes = getattr(value, "__dict__", None)
     return [] if not isinstance(attributes, dict) else _parts(attributes)
 

@@ -21,7 +21,7 @@ from benchmark.run.runner import Case, run_case
 from benchmark.store.metadata import problem_fingerprints
 from benchmark.store.storage import ResultsStore, load_results
 from formulations import PathConstraint, Problem
-from formulations.fingerprint import problem_fingerprint, split_fingerprint
+from formulations.fingerprint import fingerprinted_as, problem_fingerprint, split_fingerprint
 from formulations.mode_rules import ModeRules
 from tests_helpers import folder_without, switch_problem
 
@@ -154,6 +154,34 @@ def test_the_environment_and_rule_count_by_what_they_hold():
     world = _World(1.5)
     world.me = world  # a cycle is read once
     assert _parts(_problem(environment=world))[0] == _parts(_problem(environment=world))[0]
+
+
+def _moved(cls: type, module: str) -> type:
+    """``cls`` as if its code lived in ``module``: a copy of the class defined there."""
+    return type(cls.__name__, (cls,), {"__module__": module, "__qualname__": cls.__qualname__})
+
+
+def test_a_class_or_rule_that_moved_keeps_its_problems_fingerprints_under_its_stable_name():
+    here = _parts(_problem(environment=_World(1.5), rule=_rule(1.0)))
+    moved = _moved(_World, "elsewhere.worlds")
+    assert _parts(_problem(environment=moved(1.5), rule=_rule(1.0)))[0] != here[0]  # the module is part of the kind
+    stable = fingerprinted_as(f"{_World.__module__}.{_World.__qualname__}")(_moved(_World, "elsewhere.worlds"))
+    assert _parts(_problem(environment=stable(1.5), rule=_rule(1.0))) == here
+    assert _parts(_problem(environment=_moved(stable, "elsewhere.subclass")(1.5)))[0] != here[0]  # not inherited
+    rule = _rule(1.0)
+    renamed = fingerprinted_as(f"{rule.__module__}.{rule.__qualname__}")(_rule(1.0))
+    renamed.__module__ = "elsewhere.rules"
+    assert _parts(_problem(environment=_World(1.5), rule=renamed)) == here
+
+
+def test_the_nsb_scenarios_name_their_world_and_rule_as_before_the_library_moved():
+    import formulations.library.nsb.paper as paper
+    from formulations.fingerprint import _kind, _name
+
+    problem = formulations.build("nsb_static")
+    assert _kind(problem.environment) == "formulations.nsb_paper.NsbWorld"
+    assert _name(paper.logic_rule) == "formulations.nsb_paper.logic_rule"
+    assert _kind(formulations.build("nsb_crossing_3").environment) == "formulations.nsb_field.FieldWorld"
 
 
 def test_a_changed_copy_gets_its_own_fingerprint():

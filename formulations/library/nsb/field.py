@@ -12,6 +12,7 @@ import casadi as ca
 import numpy as np
 
 from ... import limits
+from ...fingerprint import fingerprinted_as
 from ...limits import check_count
 from ...problem import ProblemError
 from .paper import PARAMS_PER_ROBOT, UNSEEN_OFFSET_M, Obstacle
@@ -87,6 +88,8 @@ def with_overrides(base, overrides: dict):
 # ----------------------------------------------------------------------------- the world and its sensors
 
 
+# the name it had before the problem library moved under formulations/library/: problems keep their fingerprints
+@fingerprinted_as("formulations.nsb_field.FieldWorld")
 class FieldWorld:
     """Obstacles moving on straight lines, and every robot's range sensor (the problem's Environment).
 

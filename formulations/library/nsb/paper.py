@@ -43,6 +43,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
+from ...fingerprint import fingerprinted_as
 from ...integrators import NumericCall
 from ...nsb import composite_tasks, distance, motion_task, obstacle_task
 from ...problem import Agent, ModeGroup, PathConstraint, Problem, ProblemError
@@ -71,6 +72,8 @@ def _array(value) -> np.ndarray:
         return np.zeros(0)
 
 
+# the name it had before the problem library moved under formulations/library/: problems keep their fingerprints
+@fingerprinted_as("formulations.nsb_paper.Obstacle")
 @dataclass(frozen=True)
 class Obstacle:
     """A point obstacle at position_m + velocity_mps * t (metres, seconds)."""
@@ -164,6 +167,8 @@ MOVING_OBSTACLE = Obstacle((10.0, 0.0), (0.0, 2.14))
 """Eq. (24): (10, 2.14 t) m, replacing robot 1's static obstacle in ``nsb_dynamic``."""
 
 
+# the name it had before the problem library moved under formulations/library/: problems keep their fingerprints
+@fingerprinted_as("formulations.nsb_paper.NsbWorld")
 class NsbWorld:
     """Obstacles in the world and the robots' sensors (the problem's Environment)."""
 
@@ -219,6 +224,8 @@ _SOFT_CALLS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 runs once per sample)."""
 
 
+# the name it had before the problem library moved under formulations/library/: problems keep their fingerprints
+@fingerprinted_as("formulations.nsb_paper.logic_rule")
 def logic_rule(problem: Problem, x: np.ndarray, p: np.ndarray, t_s: float) -> np.ndarray:
     """The paper's rule: mode A if the closest sensed obstacle is nearer than d, else B.
 

@@ -63,7 +63,9 @@ The problem type and its result are in :mod:`solvers.rounding.cia._problem`, the
 (a branch-and-bound over roundings, ``method=bnb``) in :mod:`solvers.rounding.cia._search` (its
 incumbents in :mod:`solvers.rounding.cia._incumbent`, its dominance table in
 :mod:`solvers.rounding.cia._memo`, the compiled plan checks in :mod:`solvers.rounding.cia._check`),
-the MILP in :mod:`solvers.rounding.cia._milp`; this module is their front door.
+the MILP in :mod:`solvers.rounding.cia._milp`, an exact reachability DP over rounding states for uniform
+grids in :mod:`solvers.rounding.cia._dp` (not yet used by the solvers), seeded instance families that are
+hard for the search in :mod:`solvers.rounding.cia._families`; this module is their front door.
 :func:`solve_bnb` (not the registered solver ``bnb``, which branches over the modes of the relaxed
 NLP: :mod:`solvers.backends.bnb`) is a dedicated depth-first branch-and-bound over the intervals
 (node at depth ``k`` = modes fixed on ``0..k-1``; children = mode on interval ``k``, largest SUR

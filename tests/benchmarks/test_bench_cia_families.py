@@ -36,7 +36,7 @@ def test_bench_bnb_on_family(benchmark, name):
     benchmark.extra_info.update({f"seed{s}": [r.status, r.eta, r.nodes] for s, r in zip(SEEDS, results)})
     for p, r in zip(problems, results):
         assert r.status in ("ok", "limit", "infeasible")
-        assert r.status == "infeasible" or p.is_feasible(r.w)
+        assert np.isinf(r.eta) or p.is_feasible(r.w)  # a limit may stop before any plan
 
 
 @pytest.mark.parametrize("name", list(FAMILIES))

@@ -61,7 +61,7 @@ def family_instance(name: str, seed: int) -> BinApprox:
     if kind == "switch_limits":
         p.set_max_switches([int(v) for v in rng.integers(2, 5, size=m)])
     elif kind == "total_max_up":
-        p.set_total_max_up_time(share_s * rng.uniform(1.0, 1.15, size=m) + dt)
+        p.set_total_max_up_time((share_s * rng.uniform(1.0, 1.15, size=m) + dt).tolist())
     elif kind == "infeasible":
         _infeasible(p, rng, m, n, dt)
     else:
@@ -78,7 +78,7 @@ def _infeasible(p: BinApprox, rng: np.random.Generator, m: int, n: int, dt: floa
     allowed = rng.uniform(size=(m, m)) < 0.8
     p.set_max_switches([int(v) for v in rng.integers(total, total + 3, size=m)]).set_max_total_switches(total)
     p.set_min_up_time(2 * dt).set_min_down_time(2 * dt).set_max_up_time(max_up_s)
-    p.set_total_max_up_time(np.full(m, HORIZON_S)).set_allowed_transitions(allowed).set_forbidden_modes(forbid)
+    p.set_total_max_up_time(HORIZON_S).set_allowed_transitions(allowed).set_forbidden_modes(forbid)
     p.set_previous_mode(int(rng.integers(m)))
 
 
@@ -91,7 +91,9 @@ def _combined(p: BinApprox, rng: np.random.Generator, m: int, n: int, dt: float,
     allowed = rng.uniform(size=(m, m)) < 0.7
     allowed[0, :] = allowed[:, 0] = True
     p.set_max_switches([int(v) for v in rng.integers(4, 9, size=m)]).set_max_total_switches(int(rng.integers(12, 20)))
-    p.set_min_up_time(rng.uniform(1, 4, size=m) * dt).set_min_down_time(rng.uniform(1, 3, size=m) * dt)
-    p.set_max_up_time(np.r_[np.inf, rng.uniform(2.0, 4.0, size=m - 1)])
-    p.set_total_max_up_time(np.r_[np.inf, share_s[1:] * 1.3 + 5 * dt]).set_allowed_transitions(allowed)
+    p.set_min_up_time((rng.uniform(1, 4, size=m) * dt).tolist()).set_min_down_time(
+        (rng.uniform(1, 3, size=m) * dt).tolist()
+    )
+    p.set_max_up_time(np.r_[np.inf, rng.uniform(2.0, 4.0, size=m - 1)].tolist())
+    p.set_total_max_up_time(np.r_[np.inf, share_s[1:] * 1.3 + 5 * dt].tolist()).set_allowed_transitions(allowed)
     p.set_forbidden_modes(forbid).set_previous_mode(0)

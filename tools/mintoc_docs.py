@@ -31,7 +31,8 @@ from benchmark.tables import markdown_grid
 from formulations.library.mintoc import SCENARIOS as MINTOC_SCENARIOS
 from formulations.library.mintoc.f8_aircraft import F8_SWITCH_TIMES_S
 from formulations.problem import Problem
-from solvers.base import Compiled, Solution
+from tools.mintoc_checks import CHECKS, TIE_RULE, KnownPlan
+from tools.mintoc_notes import NOTES
 
 SCENARIOS = MINTOC_SCENARIOS
 """The mintOC scenarios, in the order of the document."""
@@ -97,17 +98,6 @@ def markdown(rows: Sequence[dict], columns: Sequence[str]) -> str:
     return markdown_grid(columns, ([cell(r.get(c)) for c in columns] for r in rows))
 
 
-class KnownPlan(Compiled):
-    """A fixed mode plan handed to the harness as a solver's answer (e.g. a published control on the grid)."""
-
-    def __init__(self, problem: Problem, w: np.ndarray):
-        super().__init__(problem)
-        self.w = np.asarray(w, float)
-
-    def solve(self, x0: np.ndarray, t0_s: float, p: np.ndarray) -> Solution:
-        return Solution("ok", self.w, np.tile(self.problem.u_init, (self.problem.n_intervals, 1)))
-
-
 def f8_three_switch_row(problem: Problem) -> dict:
     """F-8's control that reaches x(T) = 0 (F8_SWITCH_TIMES_S), sampled at the interval midpoints,
     evaluated open loop like any plan: what the nonconvex relaxation misses."""
@@ -135,19 +125,36 @@ def discretisation(problem: Problem) -> str:
     )
 
 
-def reference_lines(problem: Problem) -> list[str]:
+def reference_lines(problem: Problem, measured: dict[str, dict] | None = None) -> list[str]:
+    """One line per reference value, with the note of NOTES on where our value differs from it and why
+    (its numbers from ``measured``, the results of the CHECKS it names)."""
     ref = problem.metadata.get("reference", {})
-    return [
-        f"- `{key}`: {value:.10g}" if isinstance(value, float) else f"- `{key}`: {value}" for key, value in ref.items()
-    ]
+    notes = NOTES.get(problem.scenario, {})
+    lines = []
+    for key, value in ref.items():
+        line = f"- `{key}`: {value:.10g}" if isinstance(value, float) else f"- `{key}`: {value}"
+        if key in notes:
+            line += " — " + notes[key].format(**(measured or {}))
+        lines.append(line)
+    return lines
+
+
+def measured_checks(scenarios: Sequence[str]) -> dict[str, dict]:
+    """The results of the CHECKS the notes of ``scenarios`` quote, by check name (runs them; a minute or two)."""
+    names = [n for n in CHECKS if any("{" + n + "[" in note for s in scenarios for note in NOTES.get(s, {}).values())]
+    out = {}
+    for name in names:
+        print(f"check {name} ...", file=sys.stderr, flush=True)
+        out[name] = CHECKS[name]()
+    return out
 
 
 def first_line(text: str | None) -> str:
     return (text or "").strip().splitlines()[0] if text and text.strip() else ""
 
 
-def problem_section(scenario: str, bnb_time_limit_s: float) -> str:
-    """The heading, discretisation, table and reference values of one scenario."""
+def problem_section(scenario: str, bnb_time_limit_s: float, measured: dict[str, dict] | None = None) -> str:
+    """The heading, discretisation, table and reference values (with their notes) of one scenario."""
     problem = formulations.build(scenario)
     spec = formulations.scenarios()[scenario]
     rows = []
@@ -172,10 +179,12 @@ def problem_section(scenario: str, bnb_time_limit_s: float) -> str:
     ]
     if errors:
         parts += ["Solver messages:", "", *errors, ""]
-    refs = reference_lines(problem)
+    refs = reference_lines(problem, measured if measured is not None else measured_checks([scenario]))
     if refs:
         parts += [
-            f"Reference values (`{problem.scenario}` metadata, sources in its builder's docstring):",
+            f"Reference values (`{problem.scenario}` metadata, sources in its builder's docstring) and where "
+            "our values differ from them: in the **plan** (other modes) or in its **evaluation** (the same "
+            "modes, another integrator or solver tolerance):",
             "",
             *refs,
             "",
@@ -243,14 +252,21 @@ def generate(
 ) -> str:
     """The whole document (runs every solve; minutes)."""
     started_at, start = now_iso(), time.perf_counter()
+    measured = measured_checks(scenarios)
     sections = []
     for scenario in scenarios:
         print(f"{scenario} ...", file=sys.stderr, flush=True)
-        sections.append(problem_section(scenario, bnb_time_limit_s))
+        sections.append(problem_section(scenario, bnb_time_limit_s, measured))
     if chattering_grid:
         print("fuller chattering ...", file=sys.stderr, flush=True)
         sections.append(chattering_section(grid=chattering_grid))
+    sections.append(ties_section())
     return header(started_at, time.perf_counter() - start, command) + "\n" + "\n".join(sections)
+
+
+def ties_section() -> str:
+    """How CIA chooses among plans of equal integral error (TIE_RULE)."""
+    return "\n".join(["## Ties in CIA", "", TIE_RULE.strip(), ""])
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -15,9 +15,10 @@ F8_TIME_OPTIMAL_S = 3.78086
 F8_SWITCH_TIMES_S = (1.13460321, 1.48000658, 3.09038758)
 """A bang-bang control v = +xi, -xi, +xi, -xi switching at these times (s) that reaches x(T) = 0 at
 T = 3.78086 s: solved by us (SciPy least_squares on the three switching times, DOP853 with rtol 1e-12;
-residual ||x(T)|| = 4e-15). At T = 3.78 the same structure misses by 3e-4, so the published T* is
-consistent with these equations; tests/test_mintoc.py repeats the computation. At the minimum time the
-switching times are ill-conditioned (other starts give times up to 3e-3 away that also reach 0)."""
+residual ||x(T)|| = 2e-15 before rounding, 7.4e-8 with the 8 decimals given here:
+``python -m tools.mintoc_checks f8_switch_residual``). At T = 3.78 the same structure misses by 3e-4,
+so the published T* is consistent with these equations; tests/test_mintoc.py repeats the computation. At
+the minimum time the switching times are ill-conditioned (other starts give times up to 3e-3 away that also reach 0)."""
 F8_REFERENCE = {"time_optimal_s": F8_TIME_OPTIMAL_S, "integer_optimum_continuous_time": 0.0}
 """x(T) = 0 is reachable at T = 3.78086 s with three switches, so the continuous-time optimum of ||x(T)||^2,
 relaxed or binary, is 0; on a grid a binary plan cannot switch at those times exactly."""
@@ -83,8 +84,8 @@ def f8_aircraft(
       code and later revisions have them. mintOC's reformulation with w in {0, 1} is ours.
     - mintOC's problem is time-optimal with x(T) = 0 (T = 5.73406 in Sager 2005, "an even better
       solution" 3.78086). With these equations T = 3.78086 is reachable: F8_SWITCH_TIMES_S, three
-      switches, hit x(T) = 0 to 4e-15, and T = 3.78 is not (3e-4). So the optimum of this
-      fixed-time variant is 0 in continuous time.
+      switches, hit x(T) = 0 to 7.4e-8 (2e-15 before rounding the times to 8 decimals), and T = 3.78 is
+      not (3e-4). So the optimum of this fixed-time variant is 0 in continuous time.
     - The relaxed NLP is nonconvex. From its default cold start Ipopt converges to a local minimum,
       ||x(T)||^2 = 0.02296 on N = 100 (RK4), and explicit Euler lands in other local minima (0.0018
       on N = 100, 0.0246 on N = 400). Started from the bang-bang control above (states simulated, Ipopt's

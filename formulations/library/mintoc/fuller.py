@@ -108,7 +108,10 @@ def fuller_multimode(
     give. Reference values (mintOC, n_t = 6000, n_u = 60): relaxed 1.08947605e-05, CIA 4.22127329e-04.
     The dynamics are linear and the cost polynomial on each interval, so RK4 with one step is
     nearly exact. As in :func:`fuller`, the objective is below what Ipopt's
-    default tol = 1e-8 resolves: solve the relaxed NLP to tol = 1e-12.
+    default tol = 1e-8 resolves: solve the relaxed NLP to tol = 1e-12. CIA has ties here: at least 17
+    plans of the same integral error cost 3.02e-4 to 3.23e-4 (ours 3.09e-4, picked by CIA's tie rule,
+    ``tools.mintoc_checks.TIE_RULE``; ``python -m tools.mintoc_checks fuller_multimode_ties``); the
+    published 4.22e-4 lies outside, so it rounds another relaxed solution.
     """
     x, w, t = symbols(2, 4)
     accelerations = [1.0 + c for c in FULLER_MULTIMODE_C1]

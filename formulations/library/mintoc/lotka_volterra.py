@@ -16,7 +16,10 @@ Outer convexification: one SOS1 group with modes ``no_fishing`` (field 0) and ``
 explicit Euler, N = 100): relaxed 1.34488, SUR 1.35480 with 14 switches, CIA with at most 2
 switches 1.54744; continuous-time relaxed optimum 1.34408 (mintOC). The published values are
 for the plan re-simulated with explicit Euler, so NLP and plant both use explicit Euler with
-EULER_SUBSTEPS steps per control interval unless told otherwise.
+EULER_SUBSTEPS steps per control interval unless told otherwise. Measured
+(``python -m tools.mintoc_checks lotka_volterra_plant``): the Euler plant's costs of our plans are
+0.09-0.18 % above the exact ODE's (RK4, 120 steps per interval), and the exact ODE's costs of SUR's and
+CIA's plans are within 0.02 % of the published ones: the differences are in the evaluation.
 """
 
 from __future__ import annotations
@@ -101,7 +104,8 @@ def lotka_volterra_multimode(
     nearly spares the prey). Reference values (mintOC, n_t = 12000, n_u = 400): relaxed 1.82875272,
     CIA 1.82878681. Unlike :func:`lotka_volterra`, these are values of an accurately integrated
     model: RK4 on N = 400 gives a relaxed 1.828730 (2e-5 below), explicit Euler with 30 steps per
-    interval (12000 in all) 1.831345. So NLP and plant use RK4; ``max_switches`` is the ``cia``
+    interval (12000 in all) 1.831345 (at Ipopt's default tol ours stops 2.5e-6 above its optimum). So NLP
+    and plant use RK4; ``max_switches`` is the ``cia``
     limit (None: unconstrained CIA, as for the published value). The drift, start, bounds and cost are
     :func:`lotka_volterra`'s.
     """
@@ -148,8 +152,10 @@ def lotka_volterra_dwell(min_dwell_s: float = LOTKA_VOLTERRA_DWELL_S, **options)
     off at least as long (:class:`formulations.mode_rules.ModeRules`: the last run is exempt), no
     switch limit. Dwell times are how the chattering of the singular arc (14 switches of
     unconstrained CIA on N = 100) is kept implementable; the price is the cost: 1.3568 unconstrained,
-    1.4176 with 0.6 s (5 switches), 1.4434 with 1.2 s (3 switches). Other options: those of
-    ``lotka_volterra``.
+    1.4176 with 0.6 s (5 switches), 1.4434 with 1.2 s (3 switches). With 0.6 s, three CIA plans have
+    the same integral error and cost 1.41757 to 1.41810; which one is returned follows CIA's tie rule
+    (``tools.mintoc_checks.TIE_RULE``; ``python -m tools.mintoc_checks lotka_volterra_dwell_ties``).
+    Costs come from the Euler plant, 0.18 % above the exact ODE. Other options: those of ``lotka_volterra``.
     """
     problem = lotka_volterra(**{"max_switches": None, **options})  # the default the signature shows
     return problem.with_changes(

@@ -112,7 +112,10 @@ def three_tank_multimode(
     March 2020; the first showed the double tank multimode's numbers) are the ones of that model. With one
     RK4 step per interval on N = 100 (the code's discretisation) our relaxed optimum is 8.7759793; the
     alternatives give 8.79968 (c3 sqrt(x1)), 8.80090 (sqrt(c3 x3)) and 8.82393 (c3 sqrt(x3)). Our
-    unconstrained CIA plan (19 switches) costs 8.789482, 5e-6 below the published CIA value.
+    unconstrained CIA plan (19 switches) costs 8.789482, 5e-6 below the published CIA value; that is the
+    evaluation, not the plan: on one RK4 step per interval (the published code's; our plant takes four)
+    the same plan costs 8.789487 (``python -m tools.mintoc_checks three_tank_plant``). At Ipopt's default
+    tol our relaxed value stops 4e-7 above its optimum, so 8-digit comparisons end at the tolerance.
 
     TANK_MIN_LEVEL: in the bypass mode tank 1 only drains (x1' = -(1 + sqrt(c3)) sqrt(x1)), so the bound
     could bind on a long bypass arc; on the relaxed optimum and the rounded plans every level stays

@@ -17,6 +17,7 @@ import numpy as np
 import pandas as pd
 
 from benchmark.store.folder_files import opened
+from benchmark.store.storage import read_parquet
 from solvers import hooks
 
 from .svg import label
@@ -84,7 +85,7 @@ def load_runs(rows: pd.DataFrame, directory: Path) -> list[Run]:
         if run_id and path.is_file():
             try:
                 with opened(path, folder=directory) as handle:  # no link, no FIFO
-                    frame = pd.read_parquet(handle)
+                    frame = read_parquet(handle)
             except Exception:  # noqa: BLE001 - an unreadable trajectory is a run without figures
                 frame = None
             if frame is not None and ("t_s" not in frame or frame.empty):

@@ -331,3 +331,26 @@ def test_a_render_killed_mid_way_leaves_nothing_the_next_one_keeps(finished, tmp
     assert names == sorted(written) == _written(folder)  # every file once, none kept from the killed render
     assert all(p.stat().st_size > 0 for p in _exported(folder)) and not (folder / JOURNAL).exists()
     assert _outside(tmp_path, folder) == outside
+
+
+def test_every_parquet_read_goes_through_the_one_reader_without_arrows_thread_pool(tmp_path):
+    """Arrow's thread pool, used by a read through a Python file object, can abort the process at
+    exit: every read of the harness, the report and the command line is ``storage.read_parquet``."""
+    import pandas as pd
+
+    from benchmark.store.storage import read_parquet
+
+    root = Path(__file__).resolve().parents[1]
+    direct = [
+        f"{path.relative_to(root)}:{number}"
+        for package in ("benchmark", "reports", "miocp_bench")
+        for path in sorted((root / package).rglob("*.py"))
+        for number, line in enumerate(path.read_text(encoding="utf-8").splitlines(), 1)
+        if ("pd.read_parquet(" in line or "read_table(" in line) and "use_threads=False" not in line
+    ]
+    assert direct == []
+    frame = pd.DataFrame({"a": [1.0, 2.0], "b": ["x", "y"]})
+    frame.to_parquet(tmp_path / "f.parquet", index=False)
+    with open(tmp_path / "f.parquet", "rb") as handle:
+        pd.testing.assert_frame_equal(read_parquet(handle), frame)
+    pd.testing.assert_frame_equal(read_parquet(tmp_path / "f.parquet", columns=["b"]), frame[["b"]])

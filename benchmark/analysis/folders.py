@@ -28,7 +28,7 @@ from formulations.errors import MiocpBenchError
 
 from ..store.folder_files import remove_file
 from ..store.metadata import now_iso
-from ..store.storage import CorruptResults, atomic_write_text, check_folder, json_default
+from ..store.storage import CorruptResults, atomic_write_text, check_folder, json_default, read_parquet
 from ..tables import latex_grid, markdown_grid
 from . import problem_changes, statistics
 
@@ -122,7 +122,7 @@ def anytime_traces(directory: Path, rows: pd.DataFrame) -> dict[str, list]:
     for run_id in rows["run_id"]:
         path = directory / "trajectories" / f"{run_id}.parquet"
         try:
-            column = pd.read_parquet(path, columns=["solver_anytime"])["solver_anytime"]
+            column = read_parquet(path, columns=["solver_anytime"])["solver_anytime"]
         except (KeyError, ValueError, OSError):  # no such column: the solver records no search
             continue
         text = next((t for t in column if isinstance(t, str) and t), "")

@@ -45,7 +45,7 @@ from solvers import hooks
 from solvers.base import NOTICE_ENV, available_cores
 
 from ..contract import IDENTITY_COLUMNS
-from ..store.storage import ResultsStore
+from ..store.storage import ResultsStore, read_parquet
 from .forkserver import Forked, ForkServer, ForkServerError
 from .runner import Case, base_row, run_case
 from .worker import FreshWorker
@@ -293,7 +293,7 @@ def _result(
         return RunResult(case, row, None, output, wall_s)
     if row_file.exists():
         row = json.loads(row_file.read_text(encoding="utf-8"))
-        frame = pd.read_parquet(traj_file) if traj_file.exists() else None
+        frame = read_parquet(traj_file) if traj_file.exists() else None
         return RunResult(case, row, frame, output, wall_s)
     row = base_row(case)
     why, tail = _death(proc), _tail(output)

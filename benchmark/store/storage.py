@@ -22,7 +22,7 @@ import os
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import NoReturn
+from typing import Any, NoReturn
 
 import numpy as np
 import pandas as pd
@@ -43,6 +43,7 @@ from .lock import FolderLock
 from .steady_read import read_steady
 
 __all__ = [
+    "read_parquet",
     "RESULT_COLUMNS",
     "COLUMN_DTYPES",
     "TRAJECTORY_COLUMNS",
@@ -130,6 +131,15 @@ MAX_ROWS = 1_000_000
 about 1 GB once normalised (1.1 kB a row, measured); a few MB of Parquet can declare 40 M rows."""
 
 
+def read_parquet(source: Any, columns: list[str] | None = None) -> pd.DataFrame:
+    """A Parquet file (a path or an open binary file) as a frame, read on the calling thread.
+
+    Arrow's CPU thread pool, once a read through a Python file object has used it, can abort the
+    process at interpreter exit ("terminate called without an active exception", SIGABRT) after
+    everything else finished; the files here are small, so nothing is lost by not using it."""
+    return pd.read_parquet(source, columns=columns, use_threads=False)
+
+
 def _read_rows(path: Path) -> pd.DataFrame:
     """The rows of results.parquet, after its footer said how many (at most :data:`MAX_ROWS`)."""
     import pyarrow.parquet as pq
@@ -139,7 +149,7 @@ def _read_rows(path: Path) -> pd.DataFrame:
             n_rows = pq.read_metadata(handle).num_rows
             if n_rows <= MAX_ROWS:
                 handle.seek(0)
-                return pd.read_parquet(handle)
+                return read_parquet(handle)
     except CorruptResults:
         raise
     except Exception as exc:  # noqa: BLE001 - pyarrow raises many types for a damaged file
@@ -525,7 +535,7 @@ class ResultsStore:
     def trajectory(self, run_id: str) -> pd.DataFrame:
         """The stored trajectory of one run."""
         with opened(self._trajectory_path(run_id)) as handle:
-            return pd.read_parquet(handle)
+            return read_parquet(handle)
 
 
 def load_results(directory: str | os.PathLike) -> pd.DataFrame:

@@ -23,6 +23,7 @@ from .field import (
     FieldWorld,
     ReferenceRun,
     check_bool,
+    check_grid,
     check_int,
     check_positive,
     clearances_outputs,
@@ -117,9 +118,7 @@ class CrossingParams:
         check_bool(self, ("robots_as_obstacles", "robot_task", "require_avoidable"))
         if self.noise_seed is not None:
             check_int("noise_seed", self.noise_seed, 0)
-        check_int("n_intervals", self.n_intervals, 1)
-        if self.max_switches is not None:
-            check_int("max_switches", self.max_switches, 0)
+        check_grid(self.n_intervals, self.max_switches)
         check_positive(
             self,
             (

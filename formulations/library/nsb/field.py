@@ -58,6 +58,13 @@ def check_int(name: str, value, minimum: int) -> None:
         raise ProblemError(f"{name}: must be an integer >= {minimum}, got {value!r}")
 
 
+def check_grid(n_intervals, max_switches) -> None:
+    """The grid's N >= 1 intervals and, where given, a switch limit >= 0."""
+    check_int("n_intervals", n_intervals, 1)
+    if max_switches is not None:
+        check_int("max_switches", max_switches, 0)
+
+
 def check_obstacles(obstacles: Sequence[Obstacle], name: str = "obstacles") -> None:
     check_count(f"{name} (count)", len(obstacles), limits.MAX_OBSTACLES, "MAX_OBSTACLES")
     for k, obstacle in enumerate(obstacles):

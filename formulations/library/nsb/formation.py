@@ -18,6 +18,7 @@ from ...settings import Discretisation, PlantSimulation, ScenarioSettings
 from .field import (
     PREDICTORS,
     FieldWorld,
+    check_grid,
     check_int,
     check_obstacles,
     check_positive,
@@ -85,9 +86,7 @@ class FormationParams:
             raise ProblemError(f"centroid_start_m: expected a finite (x, y) pair, got {self.centroid_start_m!r}")
         check_obstacles(self.obstacles)
         check_int("noise_seed", self.noise_seed, 0)
-        check_int("n_intervals", self.n_intervals, 1)
-        if self.max_switches is not None:
-            check_int("max_switches", self.max_switches, 0)
+        check_grid(self.n_intervals, self.max_switches)
         check_positive(
             self,
             (
